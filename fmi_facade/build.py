@@ -1,0 +1,68 @@
+"""Build an FMU with pythonfmu, then replace its modelDescription.xml with the complete
+one generated from the variable table.
+
+The FMU carries the Python packages it needs under ``resources/`` (pythonfmu puts that
+folder first on ``sys.path``) and a ``resources/fingerprint.txt``: the sha256 of those
+sources and of the geometry, used to reuse an FMU that is up to date.
+"""
+from __future__ import annotations
+
+import hashlib
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pythonfmu
+from pythonfmu import FmuBuilder
+
+FINGERPRINT_ENTRY = "resources/fingerprint.txt"
+_SOURCE_SUFFIXES = {".py", ".toml", ".csv"}
+
+
+def source_files(packages: list[Path]) -> list[Path]:
+    files = []
+    for pkg in packages:
+        files += [f for f in sorted(Path(pkg).rglob("*"))
+                  if f.suffix in _SOURCE_SUFFIXES and "__pycache__" not in f.parts]
+    return files
+
+
+def fingerprint(packages: list[Path], extra: str = "") -> str:
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n".encode())
+    for f in source_files(packages):
+        h.update(f"{f.parent.name}/{f.name}\n".encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def fmu_fingerprint(fmu: Path) -> str | None:
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return z.read(FINGERPRINT_ENTRY).decode().strip()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+
+
+def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], out_dir: Path,
+              model_description: bytes, print_: str) -> Path:
+    """Write ``out_dir/<model_identifier>.fmu``; ``print_`` is the build fingerprint."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{model_identifier}.fmu"
+    with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
+        tmp = Path(tmp)
+        script = tmp / f"{model_identifier}.py"
+        # pythonfmu loads the class from this script; the physics stays in the packages.
+        script.write_text(f"from {facade_module} import {model_identifier} as _Facade\n\n\n"
+                          f"class {model_identifier}(_Facade):\n    pass\n")
+        raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=packages)
+        partial = out_dir / f".{model_identifier}.fmu.partial"
+        with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY):
+                    continue
+                dst.writestr(item, src.read(item.filename))
+            dst.writestr("modelDescription.xml", model_description)
+            dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
+        partial.replace(target)  # atomic: a reader never sees half an FMU
+    return target

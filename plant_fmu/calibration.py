@@ -1,0 +1,41 @@
+"""One-off calibration of the event density d(x) against the observed event count.
+
+The paper fits d(x) to the observed event density (fig:density). We keep its shape, a
+Gaussian around Loppersum over a small floor (see the geometry file), and fit only the
+width so that the uncontrolled history gives the paper's 712 events from December 1991
+to January 2023. The count grows monotonically with the width (a wider d(x) means larger
+gamma_1 over more of the field), so bisection finds it. The result is written into the
+geometry file by hand; ``python -m plant_fmu.calibration`` repeats the fit.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from .geometry import Geometry, load_geometry
+from .model import ReservoirModel
+from .parameters import PlantParameters
+from .uncontrolled import OBSERVED_EVENTS, WINDOW, run_history
+
+
+def events_for_width(geometry: Geometry, width_km: float, params=PlantParameters()) -> float:
+    g = dataclasses.replace(geometry, density=dataclasses.replace(geometry.density,
+                                                                   width_km=width_km))
+    return run_history(ReservoirModel(params, g)).events_between(*WINDOW)
+
+
+def calibrate_width(geometry: Geometry | None = None, target: float = OBSERVED_EVENTS,
+                    lo: float = 1.0, hi: float = 10.0, tol_km: float = 0.01) -> float:
+    geometry = geometry or load_geometry()
+    while hi - lo > tol_km:
+        mid = 0.5 * (lo + hi)
+        if events_for_width(geometry, mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+if __name__ == "__main__":
+    width = calibrate_width()
+    print(f"density width = {width:.2f} km gives "
+          f"{events_for_width(load_geometry(), width):.1f} events (target {OBSERVED_EVENTS})")

@@ -1,0 +1,126 @@
+"""ReservoirPlant: the FMI 2.0 co-simulation facade over :class:`ReservoirModel`.
+
+Inputs ``Q[i]`` are held constant over each communication step. Outputs are the model's
+state at the end of the step, so no output depends directly on an input (empty output
+dependencies). Parameters are ``fixed``: they take effect at
+fmi2ExitInitializationMode, where they are validated.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fmi_facade.slave import TableSlave
+from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
+
+from .geometry import DEFAULT_GEOMETRY, Geometry
+from .model import PlantState, ReservoirModel, _cached_geometry
+from .parameters import PlantParameters
+
+MODEL_IDENTIFIER = "ReservoirPlant"
+_P = PlantParameters()
+
+
+def plant_table(geometry: Geometry) -> VariableTable:
+    par = dict(causality="parameter", variability="fixed")
+    rows = [
+        Var("diffusivity", unit="m2/s", display_unit="km2/h", start=_P.diffusivity, min=0.0,
+            description="hydraulic diffusivity c_hy (paper 4.4e-2 km2/h)", **par),
+        Var("compressibility", unit="1/Pa", display_unit="1/MPa", start=_P.compressibility,
+            min=0.0, description="mixture compressibility beta (paper 5.7e-4 1/MPa)", **par),
+        Var("thickness", unit="m", start=_P.thickness, min=0.0,
+            description="reservoir thickness h of the depth average", **par),
+        Var("gamma1_max", unit="1/Pa", display_unit="1/MPa", start=_P.gamma1_max, min=0.0,
+            description="gamma_1^M in gamma_1(x) = gamma_1^M d(x) (paper 4.7 1/MPa)", **par),
+        Var("gamma2", unit="1", start=_P.gamma2, min=0.0,
+            description="gamma_2, inverse characteristic number of events [1/event]", **par),
+        Var("background_rate", unit="1/s", display_unit="events/yr", start=_P.background_rate,
+            min=0.0, description="background seismicity rate R* (paper 0.99 events/yr)", **par),
+        Var("initial_pressure", unit="Pa", display_unit="MPa", start=_P.initial_pressure,
+            description="uniform initial pressure u^0", **par),
+        Var("refinement", unit="1", type="Integer", start=_P.refinement, min=0, max=6,
+            description="mesh refinement level; each level splits every triangle into four",
+            **par),
+        Var("max_step", unit="s", display_unit="d", start=_P.max_step, min=0.0,
+            description="largest internal time step", **par),
+    ]
+    rows += [Var(f"Q[{i + 1}]", causality="input", variability="continuous", unit="m3/s",
+                 display_unit="Mm3/yr", start=0.0,
+                 description=f"reservoir volume flux of well {name} (positive = injection)")
+             for i, name in enumerate(geometry.well_names)]
+    out = dict(causality="output", variability="continuous", depends_on=())
+    for k, region in enumerate(geometry.pressure_regions):
+        rows.append(Var(f"y_u[{k + 1}]", unit="Pa", display_unit="MPa",
+                        initial_depends_on=("initial_pressure",),
+                        description=f"average pressure over region {region.name}", **out))
+    rows += [
+        Var("y_R[1]", unit="1/s", display_unit="events/yr", initial_depends_on=("background_rate",),
+            description=f"average seismicity rate over the {geometry.seismicity_region_name} "
+                        f"region (complement of the pressure regions)", **out),
+        Var("u_mean", unit="Pa", display_unit="MPa", initial_depends_on=("initial_pressure",),
+            description="reservoir-average pressure", **out),
+        Var("R_mean", unit="1/s", display_unit="events/yr", initial_depends_on=("background_rate",),
+            description="reservoir-average seismicity rate", **out),
+        Var("events", unit="1", initial_depends_on=(),
+            description="cumulative number of events since the start (time integral of R_mean)",
+            **out),
+    ]
+    return VariableTable(rows)
+
+
+_GEOMETRY = _cached_geometry(str(DEFAULT_GEOMETRY))
+PARAMETER_NAMES = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
+                   "background_rate", "initial_pressure", "refinement", "max_step")
+
+
+class ReservoirPlant(TableSlave):
+    TABLE = plant_table(_GEOMETRY)
+    DIGEST = _GEOMETRY.digest
+    author = "induced-seismicity co-simulation toolkit"
+    description = "Depth-averaged reservoir pressure diffusion with a logistic seismicity rate"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        t = self.TABLE
+        self._param_vrs = [t.vr(n) for n in PARAMETER_NAMES]
+        self._q_vrs = t.vrs("Q")
+        first_out = t.vr("y_u[1]")
+        self._out_vrs = list(range(first_out, first_out + _GEOMETRY.n_pressure_regions + 4))
+        self.model: ReservoirModel | None = None
+
+    def _parameters(self) -> PlantParameters:
+        values = dict(zip(PARAMETER_NAMES, self.values[self._param_vrs].tolist()))
+        level = values["refinement"]
+        values["refinement"] = int(level) if float(level).is_integer() else level
+        return PlantParameters(**values)
+
+    def build(self) -> None:
+        params = self._parameters()
+        if self.model is None or self.model.params != params:
+            self.model = ReservoirModel(params, _GEOMETRY)
+
+    def initial_outputs(self) -> None:
+        self.values[self._out_vrs] = self.model.outputs(self.model.initial_state())
+
+    def advance(self, t: float, h: float) -> str | None:
+        Q = self.values[self._q_vrs]
+        bad = np.flatnonzero(~np.isfinite(Q))
+        if bad.size:
+            i = bad[0]
+            return f"input Q[{i + 1}] = {Q[i]} is not finite"
+        if not self.model.step(Q, h):
+            return (f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these inputs "
+                    f"gives non-finite pressures or rates")
+        self.values[self._out_vrs] = self.model.outputs()
+        return None
+
+    def model_arrays(self) -> dict[str, np.ndarray]:
+        s = self.model.state
+        return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events)}
+
+    def restore_arrays(self, arrays) -> None:
+        n = self.model.disc.n_nodes
+        if arrays["u"].shape != (n,) or arrays["R"].shape != (n,):
+            raise ValueError(f"state fields have {arrays['u'].shape[0]} nodes, the mesh {n}")
+        self.model.state = PlantState(u=arrays["u"].copy(), R=arrays["R"].copy(),
+                                      events=float(arrays["events"]))
+        self.values[self._out_vrs] = self.model.outputs()

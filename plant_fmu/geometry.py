@@ -1,0 +1,254 @@
+"""Reservoir geometry: outline, well sources, output regions and event density.
+
+One TOML file (default ``data/groningen.toml``) is the single source of truth for the
+plant and the controller. Coordinates and lengths are in km. The file is validated on
+load; every error names the entry that is wrong.
+
+Checked here (mesh independent):
+  * the outline is a simple polygon with positive area;
+  * every well lies strictly inside the outline, names are unique;
+  * every pressure region lies inside the outline, regions are pairwise disjoint;
+  * every pressure region and the seismicity region (the complement) holds at least one
+    well (paper, Assumption 4).
+The mesh-level checks (one well per support triangle, non-empty regions) are in
+:mod:`plant_fmu.mesh`.
+"""
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_GEOMETRY = Path(__file__).parent / "data" / "groningen.toml"
+
+
+class GeometryError(ValueError):
+    """A geometry file that cannot be used; the message names the file and the entry."""
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd rule point-in-polygon test, vectorised over ``points`` (N x 2)."""
+    x, y = np.asarray(points, float).reshape(-1, 2).T
+    inside = np.zeros(x.shape, bool)
+    px, py = polygon[:, 0], polygon[:, 1]
+    qx, qy = np.roll(px, -1), np.roll(py, -1)
+    for ax, ay, bx, by in zip(px, py, qx, qy):
+        crosses = (ay > y) != (by > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = ax + (y - ay) * (bx - ax) / (by - ay)
+        inside ^= crosses & (x < xint)
+    return inside
+
+
+def polygon_area(polygon: np.ndarray) -> float:
+    x, y = polygon.T
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+@dataclass(frozen=True, eq=False)  # compared and hashed by identity (holds arrays)
+class Region:
+    """A circle (``center``, ``radius``) or a ``polygon``, coordinates in km."""
+
+    name: str
+    polygon: np.ndarray | None = None
+    center: tuple[float, float] | None = None
+    radius: float | None = None
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, float).reshape(-1, 2)
+        if self.polygon is not None:
+            return points_in_polygon(points, self.polygon)
+        return np.hypot(*(points - np.asarray(self.center)).T) < self.radius
+
+
+@dataclass(frozen=True)
+class Density:
+    """d(x) = floor + (1 - floor) exp(-|x - center|^2 / (2 width^2)); max 1, min floor."""
+
+    center: tuple[float, float]
+    width_km: float
+    floor: float
+
+    def __call__(self, points_km: np.ndarray) -> np.ndarray:
+        r2 = np.sum((np.asarray(points_km, float) - np.asarray(self.center)) ** 2, axis=-1)
+        return self.floor + (1.0 - self.floor) * np.exp(-r2 / (2.0 * self.width_km**2))
+
+
+@dataclass(frozen=True, eq=False)  # compared and hashed by identity (holds arrays)
+class Geometry:
+    name: str
+    outline_km: np.ndarray
+    well_names: tuple[str, ...]
+    well_positions_km: np.ndarray
+    pressure_regions: tuple[Region, ...]
+    seismicity_region_name: str
+    density: Density
+    edge_length_km: float
+    digest: str  # sha256 of the file bytes: tells which geometry an FMU was built for
+
+    @property
+    def n_wells(self) -> int:
+        return len(self.well_names)
+
+    @property
+    def n_pressure_regions(self) -> int:
+        return len(self.pressure_regions)
+
+    def pressure_region_of_point(self, points: np.ndarray) -> np.ndarray:
+        """Index of the pressure region holding each point, or -1 (seismicity region)."""
+        points = np.asarray(points, float).reshape(-1, 2)
+        index = np.full(len(points), -1)
+        for k, region in enumerate(self.pressure_regions):
+            index[region.contains(points)] = k
+        return index
+
+
+def _require(table: dict, key: str, where: str, source: Path):
+    if key not in table:
+        raise GeometryError(f"{source}: {where}: missing key '{key}'")
+    return table[key]
+
+
+def _point(value, where: str, source: Path) -> np.ndarray:
+    arr = np.asarray(value, float) if _is_number_list(value, 2) else None
+    if arr is None or not np.all(np.isfinite(arr)):
+        raise GeometryError(f"{source}: {where}: expected [x, y] in km, got {value!r}")
+    return arr
+
+
+def _is_number_list(value, n: int) -> bool:
+    return (isinstance(value, list) and len(value) == n
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+
+
+def _positive(value, where: str, source: Path) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0 \
+            or not np.isfinite(value):
+        raise GeometryError(f"{source}: {where}: expected a positive number, got {value!r}")
+    return float(value)
+
+
+def _region(entry: dict, where: str, source: Path) -> Region:
+    name = str(_require(entry, "name", where, source))
+    where = f"{where} '{name}'"
+    if "polygon" in entry:
+        poly = np.array([_point(p, f"{where}: polygon", source) for p in entry["polygon"]])
+        if len(poly) < 3 or abs(polygon_area(poly)) <= 0:
+            raise GeometryError(f"{source}: {where}: polygon needs 3 or more vertices and an area")
+        return Region(name, polygon=poly)
+    center = _point(_require(entry, "center", where, source), f"{where}: center", source)
+    radius = _positive(_require(entry, "radius", where, source), f"{where}: radius", source)
+    return Region(name, center=tuple(center), radius=radius)
+
+
+def load_geometry(path: str | Path = DEFAULT_GEOMETRY) -> Geometry:
+    """Read and validate a geometry TOML file (see ``data/groningen.toml``)."""
+    source = Path(path)
+    try:
+        raw = source.read_bytes()
+    except OSError as exc:
+        raise GeometryError(f"{source}: cannot read geometry file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise GeometryError(f"{source}: not valid TOML ({exc})") from None
+
+    outline = np.array([_point(p, f"outline vertex {i + 1}", source)
+                        for i, p in enumerate(_require(data, "outline", "top level", source))])
+    if len(outline) < 3:
+        raise GeometryError(f"{source}: outline: needs at least 3 vertices")
+    if polygon_area(outline) < 0:
+        outline = outline[::-1].copy()
+    if polygon_area(outline) <= 0:
+        raise GeometryError(f"{source}: outline: polygon has no area")
+    _check_simple(outline, source)
+
+    wells = _require(data, "wells", "top level", source)
+    if not isinstance(wells, list) or not wells:
+        raise GeometryError(f"{source}: wells: expected a non-empty list of [[wells]] tables")
+    names = tuple(str(_require(w, "name", f"well {i + 1}", source)) for i, w in enumerate(wells))
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise GeometryError(f"{source}: wells: duplicate names {duplicates}")
+    positions = np.array([_point(_require(w, "position", f"well '{n}'", source),
+                                 f"well '{n}': position", source) for w, n in zip(wells, names)])
+    outside = ~points_in_polygon(positions, outline)
+    if outside.any():
+        bad = [names[i] for i in np.flatnonzero(outside)]
+        raise GeometryError(f"{source}: wells {bad} lie outside the outline")
+
+    regions = tuple(_region(r, f"pressure region {i + 1}", source)
+                    for i, r in enumerate(_require(data, "pressure_regions", "top level", source)))
+    if not regions:
+        raise GeometryError(f"{source}: pressure_regions: need at least one region")
+    _check_regions(outline, regions, positions, names, source)
+
+    sr_name = str(data.get("seismicity_region", {}).get("name", "Complement"))
+    dens = _require(data, "density", "top level", source)
+    density = Density(
+        center=tuple(_point(_require(dens, "center", "density", source), "density: center", source)),
+        width_km=_positive(_require(dens, "width", "density", source), "density: width", source),
+        floor=float(_require(dens, "floor", "density", source)),
+    )
+    if not 0.0 < density.floor <= 1.0:
+        raise GeometryError(f"{source}: density: floor must be in (0, 1] so that gamma_1 > 0 "
+                            f"(paper, Assumption 3), got {density.floor!r}")
+    edge = _positive(_require(data.get("mesh", {}), "edge_length", "mesh", source),
+                     "mesh: edge_length", source)
+    return Geometry(
+        name=str(data.get("name", source.stem)), outline_km=outline, well_names=names,
+        well_positions_km=positions, pressure_regions=regions, seismicity_region_name=sr_name,
+        density=density, edge_length_km=edge, digest=hashlib.sha256(raw).hexdigest(),
+    )
+
+
+def _check_simple(outline: np.ndarray, source: Path) -> None:
+    n = len(outline)
+    a, b = outline, np.roll(outline, -1, axis=0)
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            if _segments_cross(a[i], b[i], a[j], b[j]):
+                raise GeometryError(f"{source}: outline: edges {i + 1} and {j + 1} cross")
+
+
+def _segments_cross(p1, p2, q1, q2) -> bool:
+    def orient(a, b, c):
+        return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    return (orient(p1, p2, q1) * orient(p1, p2, q2) < 0
+            and orient(q1, q2, p1) * orient(q1, q2, p2) < 0)
+
+
+def _check_regions(outline, regions, positions, names, source) -> None:
+    # A 0.1 km sampling grid is fine enough for regions of a few km and keeps the check
+    # independent of the mesh.
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], 0.1), np.arange(lo[1], hi[1], 0.1))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    in_domain = points_in_polygon(grid, outline)
+    masks = [r.contains(grid) for r in regions]
+    for r, m in zip(regions, masks):
+        if not m.any():
+            raise GeometryError(f"{source}: pressure region '{r.name}' is empty")
+        if (m & ~in_domain).sum() > 0.02 * m.sum():  # 2 %: grid cells cut by the outline
+            raise GeometryError(f"{source}: pressure region '{r.name}' extends outside the outline")
+    for i in range(len(regions)):
+        for j in range(i + 1, len(regions)):
+            if (masks[i] & masks[j]).any():
+                raise GeometryError(f"{source}: pressure regions '{regions[i].name}' and "
+                                    f"'{regions[j].name}' overlap; regions must be disjoint "
+                                    f"(paper, Assumption 4)")
+    in_any = np.zeros(len(positions), bool)
+    for r in regions:
+        held = r.contains(positions)
+        if not held.any():
+            raise GeometryError(f"{source}: pressure region '{r.name}' holds no well; every "
+                                f"output region needs one (paper, Assumption 4)")
+        in_any |= held
+    if in_any.all():
+        raise GeometryError(f"{source}: the seismicity region (complement of the pressure "
+                            f"regions) holds no well (paper, Assumption 4)")

@@ -1,0 +1,122 @@
+"""The reservoir plant: depth-averaged pressure diffusion cascaded into a pointwise
+logistic seismicity rate (paper eq:diff2D and eq:SR2D), plain numpy/scipy.
+
+    u_t = c_hy lap u + sum_i B_i Q_i / (beta h),   grad u . n = 0 on the outline,
+    R_t = R ( -gamma1(x) u_t - gamma2 (R - R*) ),   gamma1(x) = gamma1^M d(x),
+
+u in Pa, R in events/s, Q_i in m^3/s of reservoir volume (positive = injection), t in s.
+Outputs (eq:output): the region averages of u over the pressure regions, of R over the
+seismicity region, the reservoir averages of u and R, and the cumulative number of events
+N(t) = int R_mean dt (trapezoidal over the sub-steps).
+
+One call of :meth:`ReservoirModel.step` advances a communication step H with Q held
+constant, in n = ceil(H / max_step) equal backward-Euler sub-steps, so the accuracy does
+not depend on H and equal steps reuse one factorisation. The result is computed aside and
+committed only if it is finite, so a refused step leaves the state untouched.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .diffusion import ImplicitDiffusion
+from .fem import Discretization, discretize
+from .geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
+from .parameters import PlantParameters
+from .seismicity import logistic_step
+
+
+@dataclass(frozen=True)
+class PlantState:
+    u: np.ndarray  # (N,) Pa
+    R: np.ndarray  # (N,) events/s
+    events: float  # cumulative events since the start
+
+
+@lru_cache(maxsize=8)
+def _cached_discretization(geometry: Geometry, level: int) -> Discretization:
+    return discretize(geometry, level)
+
+
+@lru_cache(maxsize=4)
+def _cached_geometry(path: str) -> Geometry:
+    return load_geometry(path)
+
+
+class ReservoirModel:
+    def __init__(self, params: PlantParameters = PlantParameters(),
+                 geometry: Geometry | str | None = None):
+        if geometry is None or isinstance(geometry, str):
+            geometry = _cached_geometry(str(geometry or DEFAULT_GEOMETRY))
+        self.params = params
+        self.geometry = geometry
+        self.disc = _cached_discretization(geometry, int(params.refinement))
+        self.diffusion = ImplicitDiffusion(self.disc.M, self.disc.K, params.diffusivity)
+        self.gamma1 = params.gamma1_max * self.disc.density
+        self._source_per_flux = self.disc.F / (params.compressibility * params.thickness)
+        self._sr_weights = self.disc.region_weights[-1]
+        self.state = self.initial_state()
+
+    @property
+    def n_wells(self) -> int:
+        return self.geometry.n_wells
+
+    def initial_state(self) -> PlantState:
+        n = self.disc.n_nodes
+        return PlantState(u=np.full(n, self.params.initial_pressure),
+                          R=np.full(n, self.params.background_rate), events=0.0)
+
+    def substeps(self, H: float) -> tuple[int, float]:
+        # The tolerance keeps H = k * max_step from taking k + 1 steps through round-off.
+        n = max(1, math.ceil(H / self.params.max_step * (1 - 1e-12)))
+        return n, H / n
+
+    def advance(self, state: PlantState, Q: np.ndarray, H: float) -> PlantState:
+        """The state after H seconds with the well fluxes Q [m^3/s] held constant."""
+        p = self.params
+        n, dt = self.substeps(H)
+        source = self._source_per_flux @ Q
+        u, R, events = state.u, state.R, state.events
+        mean_w = self.disc.mean_weights
+        R_mean = mean_w @ R
+        for _ in range(n):
+            u_new = self.diffusion.step(u, source, dt)
+            alpha = p.gamma2 * p.background_rate - self.gamma1 * ((u_new - u) / dt)
+            R = logistic_step(R, alpha, p.gamma2, dt)
+            R_mean_new = mean_w @ R
+            events += 0.5 * dt * (R_mean + R_mean_new)
+            u, R_mean = u_new, R_mean_new
+        return PlantState(u=u, R=R, events=events)
+
+    def step(self, Q: np.ndarray, H: float) -> bool:
+        """Advance the model's own state; False (state untouched) if it would not be finite."""
+        new = self.advance(self.state, np.asarray(Q, float), float(H))
+        if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(new.R))
+                and math.isfinite(new.events)):
+            return False
+        self.state = new
+        return True
+
+    # ----- outputs (eq:output) -------------------------------------------------------------
+    def region_pressures(self, state: PlantState | None = None) -> np.ndarray:
+        s = state or self.state
+        return self.disc.region_weights[:-1] @ s.u
+
+    def seismicity_region_rate(self, state: PlantState | None = None) -> float:
+        return float(self._sr_weights @ (state or self.state).R)
+
+    def mean_pressure(self, state: PlantState | None = None) -> float:
+        return float(self.disc.mean_weights @ (state or self.state).u)
+
+    def mean_rate(self, state: PlantState | None = None) -> float:
+        return float(self.disc.mean_weights @ (state or self.state).R)
+
+    def outputs(self, state: PlantState | None = None) -> np.ndarray:
+        """[y_u (m_u), y_R, u_mean, R_mean, events], the FMU's output order."""
+        s = state or self.state
+        return np.concatenate([self.region_pressures(s),
+                               [self.seismicity_region_rate(s), self.mean_pressure(s),
+                                self.mean_rate(s), s.events]])

@@ -1,0 +1,50 @@
+"""Physical parameters of the plant, in SI units (m, s, Pa), validated in one place.
+
+Defaults are the paper's section 4.1 values converted to SI; the conversion is written
+out in each field's comment. ``thickness`` and ``initial_pressure`` are our choices (the
+paper does not give them): see the README, "Model choices".
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from fmi_facade.variables import SECONDS_PER_HOUR, SECONDS_PER_YEAR
+
+MPA = 1e6  # Pa
+KM = 1e3  # m
+
+
+@dataclass(frozen=True)
+class PlantParameters:
+    #: hydraulic diffusivity c_hy [m^2/s]; paper: 4.4e-2 km^2/h
+    diffusivity: float = 4.4e-2 * KM**2 / SECONDS_PER_HOUR
+    #: mixture compressibility beta [1/Pa]; paper: 5.7e-4 1/MPa
+    compressibility: float = 5.7e-4 / MPA
+    #: reservoir thickness h [m] of the depth average (eq:diff2D); our choice, ~Slochteren sandstone
+    thickness: float = 200.0
+    #: gamma_1^M, inverse of the maximum background stress change [1/Pa]; paper: 4.7 1/MPa
+    gamma1_max: float = 4.7 / MPA
+    #: gamma_2, inverse characteristic number of events [1/event]; paper: 1.08e-2
+    gamma2: float = 1.08e-2
+    #: background seismicity rate R* [events/s]; paper: 0.99 events/yr
+    background_rate: float = 0.99 / SECONDS_PER_YEAR
+    #: initial pressure u^0, uniform [Pa]; our choice, ~35 MPa at Groningen's start (fig:uvalidation)
+    initial_pressure: float = 35.0 * MPA
+    #: refinement level: each level splits every triangle into four
+    refinement: int = 0
+    #: largest internal time step [s]; a communication step is cut into equal sub-steps
+    max_step: float = 86400.0
+
+    def __post_init__(self):
+        positive = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
+                    "background_rate", "max_step")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
+            if f.name in positive and not value > 0:
+                raise ValueError(f"{f.name} must be positive, got {value!r}")
+        if int(self.refinement) != self.refinement or not 0 <= self.refinement <= 6:
+            raise ValueError(f"refinement must be an integer in 0..6, got {self.refinement!r}")
