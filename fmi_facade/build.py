@@ -16,6 +16,22 @@ import pythonfmu
 from pythonfmu import FmuBuilder
 
 FINGERPRINT_ENTRY = "resources/fingerprint.txt"
+
+# pythonfmu loads the class from this script; the physics stays in the packages.
+# pythonfmu 0.7's findClass() re-executes the script at every fmi2Instantiate and then
+# releases the module's globals dict, a borrowed reference it does not own. Without the
+# extra reference taken here, the dict is freed after a few instances and the host later
+# crashes in the garbage collector or at exit (seen here: a segfault in pytest's GC).
+SCRIPT = """import fmi_facade.slave as _slave
+
+_slave.hold_reference(globals())  # one per execution: balances pythonfmu's release
+
+from {module} import {name} as _Facade
+
+
+class {name}(_Facade):
+    pass
+"""
 _SOURCE_SUFFIXES = {".py", ".toml", ".csv"}
 
 
@@ -52,9 +68,7 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
     with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
         tmp = Path(tmp)
         script = tmp / f"{model_identifier}.py"
-        # pythonfmu loads the class from this script; the physics stays in the packages.
-        script.write_text(f"from {facade_module} import {model_identifier} as _Facade\n\n\n"
-                          f"class {model_identifier}(_Facade):\n    pass\n")
+        script.write_text(SCRIPT.format(module=facade_module, name=model_identifier))
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=packages)
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:

@@ -1,25 +1,25 @@
 """Shared FMI plumbing for the pythonfmu slaves: values by reference, calling-sequence
 checks, errors that never crash the host, and pickle-free state.
 
-How errors reach the host (pythonfmu 0.7 C++ wrapper):
+How errors reach the host through the pythonfmu 0.7 C++ wrapper:
   * ``do_step`` returning ``False`` gives **fmi2Discard**. Bad inputs (NaN, Inf), a
     non-positive or non-finite step, a step that does not start at the current time and a
-    step whose result would not be finite all take this path: a log message names the
-    cause and the state is left untouched, so the master may retry with other inputs.
-  * A Python exception gives **fmi2Fatal** with the message logged. This is used where
-    FMI offers no softer path through pythonfmu: invalid parameters at
-    ``fmi2ExitInitializationMode``, a call in a state where FMI 2.0 forbids it, an unknown
-    value reference, and a state blob that is refused.
-    The wrapper drops one reference to the instance, its class and its log queue on every
-    exception and drops them again in ``fmi2FreeInstance``; :func:`_pin` keeps one extra
-    reference to each so that the double release cannot free live memory and crash the
-    host. The cost is a few kB kept per fatal error.
+    step whose result would not be finite take this path: a log message names the cause
+    and the state is left untouched, so the master may retry with other inputs.
+  * Every other refusal (invalid parameters at fmi2ExitInitializationMode, a call in a
+    state where FMI 2.0 forbids it, an unknown value reference, a state blob that is not
+    ours) is logged with status **fmi2Error** and the call is ignored; after invalid
+    parameters the instance is in the ``error`` state and every later doStep is
+    discarded with the reason. The call itself returns fmi2OK: the wrapper's only other
+    path is a Python exception, which it turns into fmi2Fatal after releasing objects it
+    still uses, and that corrupted the host's heap in our tests (a segfault in the garbage
+    collector of a pytest host, seen here). Our master (``cosim.fmu_instance``) treats an
+    error logged during a call as a failed call.
   * Log text is escaped for printf (``%`` -> ``%%``), since the wrapper uses it as a
     format string.
 """
 from __future__ import annotations
 
-import weakref
 from abc import abstractmethod
 from typing import Any
 
@@ -30,21 +30,65 @@ from pythonfmu.enums import Fmi2Status
 from . import state_blob
 from .variables import VariableTable
 
-PHASES = ("instantiated", "initialization", "step", "terminated")
-_LIVE: "weakref.WeakSet[TableSlave]" = weakref.WeakSet()
+PHASES = ("instantiated", "initialization", "step", "terminated", "error")
 _PINNED: list[Any] = []
 
 
-class FmuError(Exception):
-    """Raised deliberately to make pythonfmu return fmi2Fatal with this message."""
+class _Refused(Exception):
+    """A refused call; caught at the FMI entry point, never seen by pythonfmu."""
 
 
 def _escape(text: str) -> str:
     return str(text).replace("%", "%%")
 
 
-def _pin(*objects) -> None:
-    _PINNED.extend(objects)
+def _entry(refused_value):
+    """Wrap an FMI entry point: a refusal, or any bug, returns ``refused_value(*args)``
+    after logging, instead of raising into the wrapper."""
+    def wrap(method):
+        def entry(self, *args):
+            try:
+                return method(self, *args)
+            except _Refused:
+                pass
+            except Exception as exc:  # a bug must not take the host down
+                self.log(_escape(f"internal error in {method.__name__}: "
+                                 f"{type(exc).__name__}: {exc}"), Fmi2Status.error)
+            return refused_value(*args)
+        entry.__name__ = method.__name__
+        entry.__doc__ = method.__doc__
+        return entry
+    return wrap
+
+
+def _none(*args):
+    return None
+
+
+def _nan_per_vr(vrs, *args):
+    # The wrapper reads exactly len(vrs) values back: always return that many.
+    return [float("nan")] * len(vrs)
+
+
+def _false(*args):
+    return False
+
+
+def _nan_int(vrs, *args):
+    return [0] * len(vrs)
+
+
+def _false_per_vr(vrs, *args):
+    return [False] * len(vrs)
+
+
+def _empty_per_vr(vrs, *args):
+    return [""] * len(vrs)
+
+
+def hold_reference(obj) -> None:
+    """Keep one more reference to ``obj`` for the life of the process (see build.py)."""
+    _PINNED.append(obj)
 
 
 class TableSlave(Fmi2Slave):
@@ -59,13 +103,13 @@ class TableSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _LIVE.add(self)
         self.values = np.array(self.TABLE.start_values(), dtype=float)
         self._types = [v.type for v in self.TABLE.rows]
         self._causality = [v.causality for v in self.TABLE.rows]
         self._variability = [v.variability for v in self.TABLE.rows]
         self.phase = "instantiated"
         self.time = 0.0
+        self.error = ""
 
     # ----- hooks --------------------------------------------------------------------------
     @abstractmethod
@@ -92,9 +136,8 @@ class TableSlave(Fmi2Slave):
 
     # ----- errors -------------------------------------------------------------------------
     def _fail(self, message: str):
-        self.log(_escape(message), Fmi2Status.fatal)
-        _pin(self, type(self), self.log_queue)
-        raise FmuError(_escape(message))
+        self.log(_escape(message), Fmi2Status.error)
+        raise _Refused(message)
 
     def _require_phase(self, call: str, *allowed: str) -> None:
         if self.phase not in allowed:
@@ -109,31 +152,39 @@ class TableSlave(Fmi2Slave):
         return vrs
 
     # ----- life cycle -------------------------------------------------------------------
+    @_entry(_none)
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._require_phase("fmi2SetupExperiment", "instantiated")
         if not np.isfinite(start_time):
             self._fail(f"fmi2SetupExperiment: start time {start_time} is not finite")
         self.time = float(start_time)
 
+    @_entry(_none)
     def enter_initialization_mode(self):
         self._require_phase("fmi2EnterInitializationMode", "instantiated")
         self.phase = "initialization"
 
+    @_entry(_none)
     def exit_initialization_mode(self):
         self._require_phase("fmi2ExitInitializationMode", "initialization")
-        self._build_or_fail()
+        self._build_or_fail(enter_error=True)
         self.initial_outputs()
         self.phase = "step"
 
-    def _build_or_fail(self):
+    def _build_or_fail(self, enter_error: bool = False):
         try:
             self.build()
         except ValueError as exc:
-            self._fail(f"invalid parameters: {exc}")
+            self.error = f"invalid parameters: {exc}"
+            if enter_error:
+                self.phase = "error"
+            self._fail(self.error)
 
+    @_entry(_false)
     def do_step(self, current_time, step_size):
         if self.phase != "step":
-            self.log(_escape(f"fmi2DoStep is not allowed in the {self.phase} state"),
+            reason = f": {self.error}" if self.phase == "error" else ""
+            self.log(_escape(f"fmi2DoStep is not allowed in the {self.phase} state{reason}"),
                      Fmi2Status.error)
             return False
         if not (np.isfinite(step_size) and step_size > 0):
@@ -142,10 +193,7 @@ class TableSlave(Fmi2Slave):
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
             return self._refuse(f"fmi2DoStep: step starts at t = {current_time} s but the "
                                 f"FMU is at t = {self.time} s")
-        try:
-            problem = self.advance(float(current_time), float(step_size))
-        except Exception as exc:  # a bug must not take the host down
-            problem = f"internal error in doStep: {type(exc).__name__}: {exc}"
+        problem = self.advance(float(current_time), float(step_size))
         if problem:
             return self._refuse(problem)
         self.time = float(current_time) + float(step_size)
@@ -155,8 +203,9 @@ class TableSlave(Fmi2Slave):
         self.log(_escape(message + "; the state is unchanged"), Fmi2Status.error)
         return False
 
+    @_entry(_none)
     def terminate(self):
-        self._require_phase("fmi2Terminate", "step", "initialization")
+        self._require_phase("fmi2Terminate", "step", "initialization", "error")
         self.phase = "terminated"
 
     # ----- values -------------------------------------------------------------------------
@@ -186,32 +235,41 @@ class TableSlave(Fmi2Slave):
                            f"cannot be set in the {self.phase} state")
         self.values[vrs] = values
 
+    @_entry(_nan_per_vr)
     def get_real(self, vrs):
         return self._get(vrs, "Real").tolist()
 
+    @_entry(_nan_int)
     def get_integer(self, vrs):
         return [int(v) for v in self._get(vrs, "Integer")]
 
+    @_entry(_none)
     def set_real(self, vrs, values):
         self._set(vrs, values, "Real")
 
+    @_entry(_none)
     def set_integer(self, vrs, values):
         self._set(vrs, values, "Integer")
 
     # Neither FMU has Boolean or String variables: any reference to one is refused.
+    @_entry(_false_per_vr)
     def get_boolean(self, vrs):
         return self._check_vrs(vrs, "Boolean")
 
+    @_entry(_none)
     def set_boolean(self, vrs, values):
         self._check_vrs(vrs, "Boolean")
 
+    @_entry(_empty_per_vr)
     def get_string(self, vrs):
         return self._check_vrs(vrs, "String")
 
+    @_entry(_none)
     def set_string(self, vrs, values):
         self._check_vrs(vrs, "String")
 
     # ----- state --------------------------------------------------------------------------
+    @_entry(_none)
     def _get_fmu_state(self):
         arrays = {"__values": self.values.copy(), "__time": np.array(self.time),
                   "__phase": np.array(PHASES.index(self.phase))}
@@ -219,7 +277,10 @@ class TableSlave(Fmi2Slave):
             arrays.update(self.model_arrays())
         return arrays
 
+    @_entry(_none)
     def _set_fmu_state(self, state):
+        if isinstance(state, dict) and "__refused" in state:
+            self._fail(f"fmi2DeSerializeFMUstate: {state['__refused']}")
         if not isinstance(state, dict) or "__values" not in state \
                 or state["__values"].shape != self.values.shape:
             self._fail("fmi2SetFMUstate: the state does not belong to this FMU")
@@ -238,14 +299,15 @@ class TableSlave(Fmi2Slave):
 
     @classmethod
     def _fmu_state_to_bytes(cls, state) -> bytes:
-        return state_blob.encode(cls.__name__, cls.DIGEST, state)
+        try:
+            return state_blob.encode(cls.__name__, cls.DIGEST, state)
+        except Exception:  # not a state of ours: an empty blob, refused on the way back
+            return b""
 
     @classmethod
     def _fmu_state_from_bytes(cls, blob: bytes):
         try:
             return state_blob.decode(blob, cls.__name__, cls.DIGEST)
-        except state_blob.StateBlobError as exc:
-            # The wrapper releases the calling instance here but does not say which: keep
-            # every live one (see the module docstring).
-            _pin(cls, *list(_LIVE), *[s.log_queue for s in list(_LIVE)])
-            raise FmuError(_escape(f"fmi2DeSerializeFMUstate: {exc}")) from None
+        except Exception as exc:
+            # No instance to log with here: fmi2SetFMUstate reports the refusal.
+            return {"__refused": str(exc)}

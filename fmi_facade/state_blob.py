@@ -29,7 +29,7 @@ class StateBlobError(ValueError):
 def encode(model: str, digest: str, arrays: dict[str, np.ndarray]) -> bytes:
     entries, chunks, offset = [], [], 0
     for name, value in arrays.items():
-        a = np.ascontiguousarray(value)
+        a = np.asarray(value)  # tobytes() writes C order; ascontiguousarray would make 0-d 1-d
         if a.dtype.kind == "f":
             a = a.astype("<f8", copy=False)
         elif a.dtype.kind in "iu":

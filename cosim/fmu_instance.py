@@ -1,0 +1,175 @@
+"""One FMU instance through fmpy's low-level FMI 2.0 calls, with its log captured.
+
+:class:`FmuInstance` extracts the FMU, instantiates it with a logger that keeps every
+message (so a failing call can be reported with the FMU's own reason), and offers
+:class:`RealGroup`: a fixed set of value references with preallocated ctypes arrays, so a
+get or set in the stepping loop costs one FMI call and no Python list building.
+"""
+from __future__ import annotations
+
+import ctypes
+from ctypes import byref
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
+                       fmi2ValueReference)
+
+STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class FmuCallError(RuntimeError):
+    """An FMI call that returned a status worse than Warning; carries the FMU's log."""
+
+    def __init__(self, instance: str, call: str, status: str, messages: list[str]):
+        reason = messages[-1] if messages else "no message from the FMU"
+        super().__init__(f"{instance}: {call} returned {status}: {reason}")
+        self.status, self.messages = status, messages
+
+
+class RealGroup:
+    """Value references of one kind of exchange, with reusable buffers."""
+
+    def __init__(self, instance: "FmuInstance", names: list[str]):
+        self.instance = instance
+        self.names = list(names)
+        self.n = len(names)
+        self.vrs = (fmi2ValueReference * self.n)(*[instance.vr(n) for n in names])
+        self.buffer = (fmi2Real * self.n)()
+        self.array = np.ctypeslib.as_array(self.buffer)  # a view: no copy on get or set
+
+    def get(self) -> np.ndarray:
+        self.instance.call("fmi2GetReal", self.instance.fmu.fmi2GetReal,
+                           self.instance.fmu.component, self.vrs, self.n, self.buffer)
+        return self.array
+
+    def set(self, values) -> None:
+        self.array[:] = values
+        self.instance.call("fmi2SetReal", self.instance.fmu.fmi2SetReal,
+                           self.instance.fmu.component, self.vrs, self.n, self.buffer)
+
+
+class FmuInstance:
+    def __init__(self, path: str | Path, instance_name: str, unzip_dir: str | Path | None = None):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path}: no such FMU (run 'cosim build')")
+        self.name = instance_name
+        self.description = read_model_description(str(self.path))
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.unzip_dir = extract(str(self.path), unzipdir=unzip_dir)
+        self.messages: list[str] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        try:  # formats printf-style messages in C, as fmpy does for its own logger
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self._callbacks))
+        except Exception:
+            pass
+        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.description.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.alive = True
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] "
+                             f"{message.decode('utf-8', 'replace')}")
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.path.name} has no variable {name!r}") from None
+
+    def call(self, what: str, function, *args):
+        """Call an fmi2 function; raise :class:`FmuCallError` on Discard, Error or Fatal."""
+        before = len(self.messages)
+        try:
+            function(*args)
+        except FMICallException as exc:
+            status = STATUS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
+            raise FmuCallError(self.name, what, status, self.messages[before:]) from None
+        # Our FMUs answer a refused call with fmi2OK and an error in the log (see
+        # fmi_facade.slave): a call that logged an error has failed.
+        errors = [m for m in self.messages[before:] if m.startswith(("[Error]", "[Fatal]"))]
+        if errors:
+            raise FmuCallError(self.name, what, "Error", errors)
+
+    # convenience wrappers used by tests and set-up code (not in the stepping loop)
+    def set(self, names_values: dict[str, float]) -> None:
+        for name, value in names_values.items():
+            v = self.variables[name] if name in self.variables else None
+            if v is None:
+                raise KeyError(f"{self.path.name} has no variable {name!r}")
+            if v.type == "Integer":
+                self.call("fmi2SetInteger", self.fmu.setInteger, [v.valueReference], [int(value)])
+            else:
+                self.call("fmi2SetReal", self.fmu.setReal, [v.valueReference], [float(value)])
+
+    def get(self, names: list[str]) -> np.ndarray:
+        vrs = [self.vr(n) for n in names]
+        out = []
+        self.call("fmi2GetReal", lambda: out.extend(self.fmu.getReal(vrs)))
+        return np.array(out)
+
+    def group(self, names: list[str]) -> RealGroup:
+        return RealGroup(self, names)
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
+
+    def enter_initialization(self) -> None:
+        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
+        self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def step(self, t: float, h: float) -> None:
+        self.call("fmi2DoStep", self.fmu.doStep, t, h)
+
+    def get_state_bytes(self) -> bytes:
+        out = []
+
+        def _get():
+            state = self.fmu.getFMUstate()
+            out.append(bytes(self.fmu.serializeFMUstate(state)))
+            self.fmu.freeFMUstate(state)
+        self.call("fmi2SerializeFMUstate", _get)
+        return out[0]
+
+    def set_state_bytes(self, blob: bytes) -> None:
+        def _set():
+            state = self.fmu.deSerializeFMUstate(blob)
+            self.fmu.setFMUstate(state)
+            self.fmu.freeFMUstate(state)
+        self.call("fmi2DeSerializeFMUstate", _set)
+
+    def reset(self) -> None:
+        self.call("fmi2Reset", self.fmu.reset)
+
+    def close(self) -> None:
+        """Terminate (if possible) and free; safe to call twice and after errors."""
+        if not self.alive:
+            return
+        self.alive = False
+        try:
+            self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,160 @@
+"""The plant's numerics alone, against physics and closed forms."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import eigh
+from skfem import Basis, ElementTriP1, Functional
+
+from plant_fmu.fem import discretize
+from plant_fmu.model import PlantState, ReservoirModel
+from plant_fmu.parameters import PlantParameters
+from plant_fmu.seismicity import logistic_step
+
+YEAR = 365.25 * 86400.0
+
+
+def total_pressure_volume(model: ReservoirModel) -> float:
+    """int u dA [Pa m^2]."""
+    return model.disc.area * model.mean_pressure()
+
+
+def test_mass_balance_to_round_off():
+    """d/dt int u dA = sum Q / (beta h): exact for the discrete scheme, any step sizes."""
+    model = ReservoirModel()
+    p = model.params
+    rng = np.random.default_rng(1)
+    before = total_pressure_volume(model)
+    injected = 0.0
+    for H in rng.uniform(0.3, 40.0, size=60) * 86400.0:
+        Q = rng.normal(0.0, 5.0, model.n_wells)
+        assert model.step(Q, H)
+        injected += Q.sum() * H / (p.compressibility * p.thickness)
+    change = total_pressure_volume(model) - before
+    assert change == pytest.approx(injected, rel=1e-11, abs=1e-12 * model.disc.area * p.initial_pressure)
+
+
+def test_relaxes_to_conserved_mean_without_flow():
+    model = ReservoirModel()
+    x, y = model.disc.mesh.mesh.p
+    u0 = 30e6 + 5e6 * np.cos(np.pi * x / 3e4) * np.sin(np.pi * y / 4e4)
+    model.state = PlantState(u=u0, R=model.state.R, events=0.0)
+    mean0 = model.mean_pressure()
+    spread0 = np.ptp(u0)
+    for _ in range(40):
+        assert model.step(np.zeros(model.n_wells), 0.25 * YEAR)
+    assert model.mean_pressure() == pytest.approx(mean0, rel=1e-13)
+    assert np.ptp(model.state.u) < 1e-6 * spread0
+    assert np.allclose(model.state.u, mean0, rtol=1e-9)
+
+
+def test_p1_spatial_convergence_rate_is_two(rectangle_geometry):
+    """Neumann eigenmode on a rectangle: u = exp(-c k^2 t) cos(k x), k = pi/L.
+
+    The semi-discrete solution is integrated exactly in time (expm), so the error is the
+    P1 spatial error alone; its L2 norm must fall as h^2."""
+    geometry = rectangle_geometry(edge=2.0)
+    c = PlantParameters().diffusivity
+    L = 20e3
+    k = np.pi / L
+    T = 1.0 / (c * k**2)  # one e-folding
+    errors = []
+    for level in range(4):
+        disc = discretize(geometry, level)
+        mesh = disc.mesh.mesh
+        basis = Basis(mesh, ElementTriP1())
+        u0 = np.cos(k * mesh.p[0])
+        lam, V = eigh(disc.K.toarray(), disc.M.toarray())  # V^T M V = I
+        uT = V @ (np.exp(-c * T * lam) * (V.T @ (disc.M @ u0)))
+
+        @Functional
+        def squared_error(w):
+            return (w["uh"] - np.exp(-c * k**2 * T) * np.cos(k * w.x[0])) ** 2
+
+        errors.append(np.sqrt(squared_error.assemble(basis, uh=basis.interpolate(uT))))
+    h = 0.5 ** np.arange(4)
+    slope = np.polyfit(np.log(h), np.log(errors), 1)[0]
+    assert slope == pytest.approx(2.0, abs=0.15), (errors, slope)
+
+
+@pytest.mark.parametrize("u_rate", [-2e-7, 0.0, 3e-7])  # Pa/s: strong extraction to injection
+def test_logistic_step_matches_ode_solution(u_rate):
+    p = PlantParameters()
+    gamma1 = p.gamma1_max * np.array([0.05, 0.5, 1.0])
+    R0 = np.array([0.3, 1.0, 20.0]) * p.background_rate
+    alpha = p.gamma2 * p.background_rate - gamma1 * u_rate
+    T = 5 * YEAR
+
+    def rhs(t, R):
+        return R * (-gamma1 * u_rate - p.gamma2 * (R - p.background_rate))
+
+    ref = solve_ivp(rhs, (0, T), R0, method="Radau", rtol=1e-12, atol=1e-30).y[:, -1]
+    one_step = logistic_step(R0, alpha, p.gamma2, T)
+    assert one_step == pytest.approx(ref, rel=1e-8)
+    many = R0
+    for _ in range(100):  # the exact update composes: 100 steps equal one
+        many = logistic_step(many, alpha, p.gamma2, T / 100)
+    assert many == pytest.approx(one_step, rel=1e-11)
+
+
+def test_model_sr_equals_closed_form_for_uniform_pressure_rate():
+    """With Q = 0 and uniform u, u_t = 0 and R relaxes along the logistic to R*:
+    R(t) = R* R0 / (R0 + (R* - R0) e^{-gamma2 R* t})."""
+    model = ReservoirModel()
+    p = model.params
+    R0 = 25 * p.background_rate
+    model.state = PlantState(u=model.state.u, R=np.full(model.disc.n_nodes, R0), events=0.0)
+    t = 0.0
+    for H in [0.5 * YEAR, 2 * YEAR, 7 * YEAR]:
+        model.step(np.zeros(model.n_wells), H)
+        t += H
+        rs = p.background_rate
+        exact = rs * R0 / (R0 + (rs - R0) * np.exp(-p.gamma2 * rs * t))
+        assert model.seismicity_region_rate() == pytest.approx(exact, rel=1e-12)
+        assert model.mean_rate() == pytest.approx(exact, rel=1e-12)
+
+
+@pytest.mark.parametrize("Q_total", [-1e7, 1e7])  # m^3/s, absurd extraction and injection
+def test_rate_stays_positive_and_finite_under_extreme_flow(Q_total):
+    model = ReservoirModel()
+    Q = np.full(model.n_wells, Q_total / model.n_wells)
+    for _ in range(20):
+        assert model.step(Q, 30 * 86400.0)
+    R = model.state.R
+    assert np.all(np.isfinite(R)) and np.all(R > 0)
+    if Q_total < 0:  # saturates at the logistic ceiling alpha/gamma2, never beyond
+        p = model.params
+        assert model.mean_rate() > 100 * p.background_rate
+
+
+def test_substeps_make_accuracy_independent_of_communication_step():
+    """One 30-day call equals thirty 1-day calls when max_step = 1 day (same sub-steps)."""
+    a, b = ReservoirModel(), ReservoirModel()
+    Q = np.linspace(-20, 5, a.n_wells)
+    a.step(Q, 30 * 86400.0)
+    for _ in range(30):
+        b.step(Q, 86400.0)
+    assert a.outputs() == pytest.approx(b.outputs(), rel=1e-12)
+
+
+def test_refinement_keeps_regions_and_supports():
+    coarse, fine = discretize_pair()
+    assert fine.region_area == pytest.approx(coarse.region_area, rel=1e-12)
+    assert np.array_equal(fine.well_region, coarse.well_region)
+    assert fine.F.sum(axis=0) == pytest.approx(np.ones(coarse.F.shape[1]), rel=1e-14)
+
+
+def discretize_pair():
+    from plant_fmu.geometry import load_geometry
+    g = load_geometry()
+    return discretize(g, 0), discretize(g, 2)
+
+
+def test_invalid_parameters_name_the_field():
+    for field, value in [("compressibility", 0.0), ("diffusivity", -1.0),
+                         ("thickness", float("nan")), ("refinement", 1.5)]:
+        with pytest.raises(ValueError, match=field):
+            dataclasses.replace(PlantParameters(), **{field: value})
