@@ -15,6 +15,9 @@ from pathlib import Path
 import pythonfmu
 from pythonfmu import FmuBuilder
 
+from .model_description import model_description
+from .variables import SECONDS_PER_DAY, SECONDS_PER_YEAR
+
 FINGERPRINT_ENTRY = "resources/fingerprint.txt"
 
 # pythonfmu loads the class from this script; the physics stays in the packages.
@@ -80,3 +83,19 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
+
+
+def build_if_stale(facade_module: str, model_identifier: str, table_factory, description: str,
+                   packages: list[Path], out_dir: str | Path, force: bool = False) -> Path:
+    """``out_dir/<model_identifier>.fmu``, rebuilt only when its sources changed.
+
+    ``table_factory()`` gives the variable table; it is called only when building."""
+    target = Path(out_dir) / f"{model_identifier}.fmu"
+    print_ = fingerprint(packages, extra=model_identifier)
+    if not force and fmu_fingerprint(target) == print_:
+        return target
+    xml = model_description(table_factory(), model_identifier, description, print_,
+                            default_step=SECONDS_PER_DAY, default_stop=31 * SECONDS_PER_YEAR,
+                            generation_tool=f"induced-seismicity toolkit (pythonfmu "
+                                            f"{pythonfmu.__version__} + fmi_facade)")
+    return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml, print_)

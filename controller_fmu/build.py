@@ -1,0 +1,28 @@
+"""Build ``SuperTwistingController.fmu`` with pythonfmu and the complete model description.
+
+The FMU carries the packages controller_fmu, fmi_facade and plant_fmu (the geometry file
+and the discretisation that B0 is built from). The FMU is rebuilt only when the
+fingerprint of those sources changes.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import controller_fmu
+import fmi_facade
+import plant_fmu
+from fmi_facade.build import build_if_stale
+
+MODEL_IDENTIFIER = "SuperTwistingController"
+PACKAGES = [Path(p.__file__).parent for p in (controller_fmu, fmi_facade, plant_fmu)]
+DESCRIPTION = ("Sampled MIMO super-twisting output-feedback controller with demand rows "
+               "(induced-seismicity control, eq:Qr)")
+
+
+def build_controller_fmu(out_dir: str | Path, force: bool = False) -> Path:
+    """``out_dir/SuperTwistingController.fmu``, reused when its fingerprint matches."""
+    def table():
+        from .table import controller_table  # needs the geometry: import only to build
+        return controller_table()
+    return build_if_stale("controller_fmu.fmu", MODEL_IDENTIFIER, table, DESCRIPTION,
+                          PACKAGES, out_dir, force)

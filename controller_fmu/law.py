@@ -1,0 +1,198 @@
+"""MIMO super-twisting output-feedback law with demand rows (paper section 3), sampled.
+
+Errors (eq:error), in Pa when y_u, r_u are in Pa, y_R, r_R, R*0 in 1/s and gamma10 in 1/Pa:
+
+    sigma_u = y_u - r_u,        sigma_R = (y_R - r_R) / (gamma10 R*0).
+
+Control (eq:Qr). ⌈x⌋^p = |x|^p sign(x) acts element-wise, a1 = 1/(1-l),
+a2 = (1+l)/(1-l), l in [-1, 0]:
+
+    Q   = W̄ (B0 W̄)^+ [-K1 ⌈sigma⌋^a1 + nu] + W^T (W W^T)^-1 D,
+    nu' = -K2 ⌈sigma⌋^a2.
+
+W̄ is an orthonormal basis of the null space of W (SVD), so W Q = D holds to round-off
+whatever sigma. W̄ (B0 W̄)^+ is the minimum-norm right inverse of B0 on {W Q = 0}, so the
+basis choice does not matter. With no demand rows the law is eq:Q,
+Q = B0^+ [-K1 ⌈sigma⌋^a1 + nu], with the right pseudo-inverse B0^+ = B0^T (B0 B0^T)^-1.
+
+Sampled controller (what one step does)
+---------------------------------------
+The controller sees sigma only at the samples t_k. It holds Q constant in between
+(zero-order hold), and nu is the exact integral of nu' with the sample sigma_k held over
+[t_k, t_k + H), i.e. forward Euler:
+
+    start:  nu_0 = 0,                      Q_0     = Q(sigma_0, nu_0, D_0)
+    step:   nu_k+1 = nu_k - H K2 ⌈sigma_k⌋^a2,   Q_k+1 = Q(sigma_k+1, nu_k+1, D_k+1)
+
+``step(H, sigma_k+1, D_k+1)`` therefore returns the command for the new sample from the
+measurement taken at that sample (direct feedthrough). The integrator only uses samples
+it has already seen. Discrete super-twisting keeps sigma in a band of order K2 H^2
+(l = -1); l = 0 is a discrete PI law.
+
+Rate limits (optional, :mod:`controller_fmu.saturation`): the applied Q is the projection
+of the command above onto {|Q_i| <= Q_max, W Q = D}. For anti-windup, nu is integrated
+conditionally. After a sample whose command was limited, the Euler update is kept only
+if it does not push that command further outside the box (it does not raise the excess
+||max(|Q*| - Q_max, 0)|| at the held sample); otherwise nu stays frozen.
+
+The state is explicit: nu and the held sample (sigma, D, limited), all arrays
+(:meth:`SampledSuperTwisting.get_state`, :meth:`SampledSuperTwisting.set_state`).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import null_space
+
+from .gains import exponents
+from .saturation import Limited, excess, limit_rates
+
+RANK_TOL = 1e-10  # relative singular-value floor for "full row rank"
+
+
+def spow(x, p: float) -> np.ndarray:
+    """⌈x⌋^p = |x|^p sign(x), element-wise (0 at x = 0, also for p = 0)."""
+    x = np.asarray(x, float)
+    return np.sign(x) * np.abs(x) ** p
+
+
+def tracking_errors(y_u, y_R, r_u, r_R, gamma10: float, R0star: float) -> np.ndarray:
+    """sigma = [y_u - r_u, (y_R - r_R)/(gamma10 R*0)] (eq:error)."""
+    sigma_u = np.asarray(y_u, float) - np.asarray(r_u, float)
+    sigma_R = (np.asarray(y_R, float) - np.asarray(r_R, float)) / (gamma10 * R0star)
+    return np.concatenate([np.atleast_1d(sigma_u), np.atleast_1d(sigma_R)])
+
+
+def _full_row_rank(A: np.ndarray, what: str, why: str) -> None:
+    s = np.linalg.svd(A, compute_uv=False)
+    rank = int(np.sum(s > RANK_TOL * (s[0] if s.size else 1.0)))
+    if rank < A.shape[0]:
+        raise ValueError(f"{what} must have full row rank ({why}): rank {rank} < {A.shape[0]}")
+
+
+class SuperTwistingLaw:
+    """The memoryless part of eq:Qr / eq:Q with its matrices built once.
+
+    Parameters
+    ----------
+    B0 : (m, n) nominal control matrix [pressure rate per unit Q].
+    K1, K2 : (m,) positive diagonals, in the units fixed by sigma and time (see
+        :mod:`controller_fmu.gains`).
+    l : exponent parameter in [-1, 0].
+    W : (n_r, n) participation matrix, or None / zero rows for eq:Q.
+    Q_max : optional well-rate limit (> 0), or None for no limit.
+    """
+
+    def __init__(self, B0, K1, K2, l: float, W=None, Q_max: float | None = None):
+        B0 = np.array(B0, float)
+        if B0.ndim != 2 or not np.all(np.isfinite(B0)):
+            raise ValueError("B0 must be a finite 2-D matrix")
+        m, n = B0.shape
+        W = np.zeros((0, n)) if W is None else np.array(W, float).reshape(-1, n)
+        if not np.all(np.isfinite(W)):
+            raise ValueError("W entries must be finite")
+        n_r = W.shape[0]
+        if not (np.isfinite(l) and -1.0 <= l <= 0.0):
+            raise ValueError(f"l must lie in [-1, 0] (eq:Q), got {l!r}")
+        K1, K2 = (np.broadcast_to(np.asarray(k, float), (m,)).copy() for k in (K1, K2))
+        for name, k in (("K1", K1), ("K2", K2)):
+            if not np.all(np.isfinite(k) & (k > 0)):
+                raise ValueError(f"{name} must be a positive diagonal matrix (eq:ks), got {k}")
+        if m + n_r > n:
+            raise ValueError(f"eq:restriction needs n_r + m <= n: {n_r} + {m} > {n}")
+        if Q_max is not None and not (np.isfinite(Q_max) and Q_max > 0):
+            raise ValueError(f"Q_max must be positive and finite, got {Q_max!r}")
+        if n_r:
+            _full_row_rank(W, "W", "eq:restriction")
+            W_bar = null_space(W)
+            _full_row_rank(B0 @ W_bar, "B0 W̄", "eq:Qr; W constant on every output region "
+                           "makes it singular")
+            self.P = W_bar @ np.linalg.pinv(B0 @ W_bar)
+            self.W_pinv = np.linalg.pinv(W)
+        else:
+            _full_row_rank(B0, "B0", "eq:Q, Assumption 4")
+            self.P = np.linalg.pinv(B0)
+            self.W_pinv = np.zeros((n, 0))
+        self.B0, self.W, self.K1, self.K2, self.l, self.Q_max = B0, W, K1, K2, float(l), Q_max
+        self.a1, self.a2 = exponents(self.l)
+        for a in (self.B0, self.W, self.K1, self.K2, self.P, self.W_pinv):
+            a.flags.writeable = False
+
+    @property
+    def m(self) -> int:
+        return self.B0.shape[0]
+
+    @property
+    def n(self) -> int:
+        return self.B0.shape[1]
+
+    @property
+    def n_r(self) -> int:
+        return self.W.shape[0]
+
+    def feedback(self, sigma, nu) -> np.ndarray:
+        """-K1 ⌈sigma⌋^a1 + nu: the pressure rate asked of B0 Q."""
+        return -self.K1 * spow(sigma, self.a1) + nu
+
+    def nu_rate(self, sigma) -> np.ndarray:
+        """nu' = -K2 ⌈sigma⌋^a2."""
+        return -self.K2 * spow(sigma, self.a2)
+
+    def unconstrained(self, sigma, nu, D) -> np.ndarray:
+        """Q* of eq:Qr (eq:Q when n_r = 0), before any rate limit."""
+        return self.P @ self.feedback(sigma, nu) + self.W_pinv @ np.asarray(D, float).reshape(-1)
+
+    def command(self, sigma, nu, D) -> Limited:
+        """The applied command: Q* projected onto the limits when they are on."""
+        Q = self.unconstrained(sigma, nu, D)
+        if self.Q_max is None:
+            return Limited(Q, False, True)
+        return limit_rates(Q, self.W, np.asarray(D, float).reshape(-1), self.Q_max)
+
+
+class SampledSuperTwisting:
+    """The sampled controller with explicit state (see the module docstring)."""
+
+    def __init__(self, law: SuperTwistingLaw):
+        self.law = law
+        m, n_r = law.m, law.n_r
+        self.nu = np.zeros(m)
+        self.sigma = np.zeros(m)  # held sample
+        self.demand = np.zeros(n_r)  # held sample
+        self.limited = False  # command at the held sample was limited
+
+    def start(self, sigma, D=()) -> Limited:
+        """Initialise at t0 from the first sample; nu_0 = 0."""
+        self.nu = np.zeros(self.law.m)
+        return self._hold(sigma, D, self.nu)
+
+    def step(self, H: float, sigma, D=()) -> Limited:
+        """Integrate nu over [t_k, t_k + H) with the held sample, then command from the
+        new sample (sigma_k+1, D_k+1)."""
+        nu = self.nu + H * self.law.nu_rate(self.sigma)
+        if self.limited:
+            law, Q_max = self.law, self.law.Q_max
+            before = excess(law.unconstrained(self.sigma, self.nu, self.demand), Q_max)
+            after = excess(law.unconstrained(self.sigma, nu, self.demand), Q_max)
+            if after > before:
+                nu = self.nu
+        return self._hold(sigma, D, nu)
+
+    def _hold(self, sigma, D, nu) -> Limited:
+        sigma = np.array(sigma, float).reshape(self.law.m)
+        D = np.array(D, float).reshape(self.law.n_r)
+        out = self.law.command(sigma, nu, D)
+        self.nu, self.sigma, self.demand, self.limited = np.array(nu, float), sigma, D, out.active
+        return out
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        return {"nu": self.nu.copy(), "sigma": self.sigma.copy(), "demand": self.demand.copy(),
+                "limited": np.array(self.limited)}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        for key, size in (("nu", self.law.m), ("sigma", self.law.m), ("demand", self.law.n_r)):
+            if np.shape(state[key]) != (size,):
+                raise ValueError(f"state array {key!r} must have shape ({size},)")
+        self.nu = np.array(state["nu"], float)
+        self.sigma = np.array(state["sigma"], float)
+        self.demand = np.array(state["demand"], float)
+        self.limited = bool(state["limited"])

@@ -1,0 +1,91 @@
+"""Optional well-rate limits |Q_i| <= Q_max that keep the demand W Q = D where they can.
+
+The paper names input saturation as future work. This is our extension, off by default.
+Given the unconstrained command Q* of eq:Qr, the applied rates are
+
+    Q = argmin ||Q - Q*||_2   subject to   W Q = D',   -Q_max <= Q_i <= Q_max,
+
+that is, the Euclidean projection of Q* onto the box intersected with the demand plane.
+When D is feasible, D' = D and the constraint eq:restriction holds exactly. When the
+limits make D infeasible, D' is the nearest demand the box can deliver:
+D' = W Q_ls, where Q_ls minimises ||W Q - D|| over the box (bounded least squares).
+The residual W Q - D != 0 is then reported and not hidden. With no demand rows the
+projection is a plain clip.
+
+The projection is a small convex QP (n = 29 unknowns, at most 2 equality rows), solved
+exactly by a primal active-set method started from the feasible point Q_ls.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+
+@dataclass(frozen=True)
+class Limited:
+    """Result of :func:`limit_rates`."""
+
+    Q: np.ndarray
+    #: a bound changed the command (Q != Q*)
+    active: bool
+    #: W Q = D could be met within the bounds
+    feasible: bool
+
+
+def excess(Q: np.ndarray, Q_max: float) -> float:
+    """||max(|Q| - Q_max, 0)||_2: how far a command lies outside the box."""
+    return float(np.linalg.norm(np.maximum(np.abs(Q) - Q_max, 0.0)))
+
+
+def limit_rates(Q_star: np.ndarray, W: np.ndarray, D: np.ndarray, Q_max: float) -> Limited:
+    Q_star = np.asarray(Q_star, float)
+    if np.all(np.abs(Q_star) <= Q_max):
+        return Limited(Q_star.copy(), False, True)
+    if W.shape[0] == 0:
+        return Limited(np.clip(Q_star, -Q_max, Q_max), True, True)
+    ls = lsq_linear(W, D, bounds=(-Q_max, Q_max), method="bvls", tol=1e-14)
+    Q0 = np.clip(ls.x, -Q_max, Q_max)
+    scale = np.linalg.norm(W) * Q_max * np.sqrt(W.shape[1]) + np.linalg.norm(D)
+    feasible = bool(np.linalg.norm(W @ Q0 - D) <= 1e-9 * scale)
+    target = D if feasible else W @ Q0
+    return Limited(_project(Q_star, W, target, Q_max, Q0), True, feasible)
+
+
+def _project(q: np.ndarray, W: np.ndarray, b: np.ndarray, u: float, x: np.ndarray) -> np.ndarray:
+    """min ||x - q|| s.t. W x = b, |x_i| <= u, from the feasible start ``x``."""
+    n = len(q)
+    tol = 1e-12 * max(u, 1.0)
+    x = x.copy()
+    active = np.abs(x) >= u - tol
+    x[active] = np.sign(x[active]) * u
+    for _ in range(10 * n + 10):
+        F = ~active
+        WF = W[:, F]
+        rhs = b - W[:, active] @ x[active] - WF @ q[F]
+        # Stationarity on the free set: x_F = q_F + W_F^T mu.
+        mu = np.linalg.lstsq(WF @ WF.T, rhs, rcond=None)[0] if F.any() else np.zeros(len(b))
+        target = q[F] + WF.T @ mu
+        step = target - x[F]
+        if np.linalg.norm(step, np.inf) <= tol:
+            x[F] = target
+            # KKT for a bound at +u: x - q - W^T mu <= 0; at -u: >= 0.
+            r = x - q - W.T @ mu
+            wrong = np.where(active, np.where(x > 0, r, -r), -np.inf)
+            worst = int(np.argmax(wrong))
+            if wrong[worst] <= tol:
+                return x
+            active[worst] = False
+            continue
+        xF = x[F]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(step > 0, (u - xF) / step, np.where(step < 0, (-u - xF) / step, np.inf))
+        k = int(np.argmin(room))
+        alpha = min(1.0, max(0.0, room[k]))
+        x[F] = xF + alpha * step
+        if alpha < 1.0:
+            idx = np.flatnonzero(F)[k]
+            active[idx] = True
+            x[idx] = np.sign(step[k]) * u
+    raise RuntimeError("rate-limit projection did not converge")

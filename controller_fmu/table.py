@@ -1,0 +1,155 @@
+"""The controller FMU's variables as one declarative table, built from the geometry file.
+
+m = 6 outputs (5 pressure regions + the seismicity region) and n = 29 wells come from
+the file. The number of demand rows is fixed at N_R_MAX = 2 slots: the inputs
+``D[1..2]``, the rows ``W[1..2, j]`` and the outputs ``demand_residual[1..2]`` always
+exist. The parameter ``n_demand`` (0, 1 or 2) says how many of them the law uses.
+0 gives eq:Q, 1 is Scenario 1, 2 is Scenario 2. Unused slots are ignored and their
+residual reads 0.
+
+Gains are declared in the paper's normalised form (unit "1"): the SI gains are
+K1 P^(1-a1)/T and K2 P^(1-a2)/T^2, with P = ``gain_pressure_unit`` (default 1 MPa) and
+T = ``gain_time_unit`` (default 1 day). The SI unit of K1 depends on l, so no single
+declared unit would be honest.
+
+B0 is declared by its factors, so that it never disagrees with beta0:
+b_ij = B0_incidence[i,j] sign_i / (beta0 thickness A_i). The incidence defaults to the
+geometry's well-in-region matrix of eq:B01, and A_i are the region areas from the file.
+
+Default W is the optimised Scenario 1 row (:mod:`controller_fmu.weights`). W = 1 would be
+singular for this geometry. It does not depend on beta0 or on the thickness, which only
+scale B0.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from fmi_facade.variables import Var, VariableTable, vector
+from plant_fmu.parameters import PlantParameters
+
+from .gains import PAPER_PRESSURE_UNIT, PAPER_TIME_UNIT, PaperGains
+from .nominal import nominal_B0, output_regions
+from .weights import optimise_weights, scenario_pattern
+
+N_R_MAX = 2
+#: default bound on the seismicity rate in the wells' supports, for eq:constants [R*]
+R_BOUND_IN_BACKGROUND_RATES = 100.0
+
+
+@lru_cache(maxsize=1)
+def default_weights() -> np.ndarray:
+    """(N_R_MAX, n): the optimised Scenario 1 row, then a zero row (unused by default)."""
+    regions = output_regions()
+    plant, gains = PlantParameters(), PaperGains()
+    B0 = nominal_B0(regions, gains.beta0_ratio * plant.compressibility, plant.thickness)
+    W = np.zeros((N_R_MAX, regions.n))
+    W[0] = optimise_weights(B0, scenario_pattern(1, regions.n)).W[0]
+    return W
+
+
+def inputs_of_region(i: int, m_u: int) -> tuple[str, ...]:
+    """The inputs sigma[i+1] depends on."""
+    return (f"y_u[{i + 1}]", f"r_u[{i + 1}]") if i < m_u else ("y_R[1]", "r_R[1]")
+
+
+@lru_cache(maxsize=1)
+def controller_table() -> VariableTable:
+    regions = output_regions()
+    m, n, m_u = regions.m, regions.n, regions.m - 1
+    plant, gains = PlantParameters(), PaperGains()
+    pu = regions.names[:m_u]
+    inputs = [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]"] \
+        + [f"r_u[{i + 1}]" for i in range(m_u)] + ["r_R[1]"] \
+        + [f"D[{r + 1}]" for r in range(N_R_MAX)]
+    all_in = tuple(inputs)
+
+    def pressures(name: str, what: str) -> list[Var]:
+        return [Var(f"{name}[{i + 1}]", "input", "continuous", "Pa",
+                    f"{what} of region {pu[i]} (eq:output)", start=plant.initial_pressure,
+                    display_unit="MPa") for i in range(m_u)]
+
+    def rate(name: str, what: str) -> Var:
+        return Var(f"{name}[1]", "input", "continuous", "1/s",
+                   f"{what} of region {regions.names[-1]} (eq:output)",
+                   start=plant.background_rate, display_unit="events/yr")
+
+    # ----- inputs -----------------------------------------------------------------------
+    rows = pressures("y_u", "measured average pressure") \
+        + [rate("y_R", "measured average seismicity rate")] \
+        + pressures("r_u", "reference pressure") + [rate("r_R", "reference seismicity rate")]
+    rows += vector("D", N_R_MAX, causality="input", variability="continuous", unit="m3/s",
+                   description="demand of row {i} of W Q = D (eq:restriction; > 0 injects)",
+                   start=0.0, display_unit="Mm3/yr")
+    # ----- outputs ----------------------------------------------------------------------
+    rows += [Var(f"Q[{j + 1}]", "output", "continuous", "m3/s",
+                 f"rate of well {regions.well_names[j]} (> 0 injects; eq:Qr)",
+                 display_unit="m3/d", depends_on=all_in) for j in range(n)]
+    rows += [Var(f"sigma[{i + 1}]", "output", "continuous", "Pa",
+                 f"tracking error of region {regions.names[i]} (eq:error)", display_unit="MPa",
+                 depends_on=inputs_of_region(i, m_u),
+                 initial_depends_on=inputs_of_region(i, m_u) + (() if i < m_u else
+                                                                ("gamma10", "R0star")))
+             for i in range(m)]
+    rows += [Var(f"nu[{i + 1}]", "output", "continuous", "Pa/s",
+                 f"integral state nu of region {regions.names[i]} (eq:Qr); set by the "
+                 f"samples before this step", display_unit="MPa/yr", depends_on=(),
+                 initial_depends_on=()) for i in range(m)]
+    rows += vector("demand_residual", N_R_MAX, causality="output", variability="continuous",
+                   unit="m3/s", description="(W Q - D)[{i}]; 0 unless rate limits make the "
+                   "demand infeasible, 0 for unused rows", depends_on=all_in,
+                   display_unit="Mm3/yr")
+    rows.append(Var("limit_active", "output", "discrete", "1",
+                    "1 if a well-rate limit changed the last command, else 0", type="Integer",
+                    depends_on=all_in))
+    # ----- parameters -------------------------------------------------------------------
+    def param(name, unit, description, start, **kw):
+        return Var(name, "parameter", "fixed", unit, description, start=start, **kw)
+
+    rows += [param(f"K1[{i + 1}]", "1", f"K1 diagonal entry {i + 1} in the normalised form "
+                   f"(eq:Qr, eq:ks; see gain_pressure_unit, gain_time_unit)", gains.K1,
+                   min=0.0) for i in range(m)]
+    rows += [param(f"K2[{i + 1}]", "1", f"K2 diagonal entry {i + 1} in the normalised form "
+                   f"(eq:Qr, eq:ks)", gains.K2, min=0.0) for i in range(m)]
+    rows += [
+        param("l", "1", "exponent parameter l of eq:Q: -1 super-twisting, 0 linear PI",
+              gains.l, min=-1.0, max=0.0),
+        param("gain_pressure_unit", "Pa", "pressure unit P of the normalised gains: "
+              "K1_SI = K1 P^(1-1/(1-l)) / T", PAPER_PRESSURE_UNIT, display_unit="MPa", min=0.0),
+        param("gain_time_unit", "s", "time unit T of the normalised gains: "
+              "K2_SI = K2 P^(1-(1+l)/(1-l)) / T^2", PAPER_TIME_UNIT, display_unit="d", min=0.0),
+        param("beta0", "1/Pa", "nominal compressibility beta0 in B0 (eq:B01)",
+              gains.beta0_ratio * plant.compressibility, display_unit="1/MPa", min=0.0),
+        param("beta", "1/Pa", "compressibility assumed for the plant; checked beta0 < 2 beta "
+              "(eq:constants)", plant.compressibility, display_unit="1/MPa", min=0.0),
+        param("thickness", "m", "reservoir thickness h: V_i = h A_i in B0 (appendix B)",
+              plant.thickness, min=0.0),
+        param("gamma10", "1/Pa", "nominal gamma1 in sigma_R (eq:error)",
+              gains.gamma10_per_mpa / PAPER_PRESSURE_UNIT, display_unit="1/MPa", min=0.0),
+        param("R0star", "1/s", "nominal background rate R*0 in sigma_R (eq:error)",
+              plant.background_rate, display_unit="events/yr", min=0.0),
+        param("gamma1_max", "1/Pa", "upper bound gamma1^M of gamma1, for eq:constants",
+              plant.gamma1_max, display_unit="1/MPa", min=0.0),
+        param("R_bound", "1/s", "assumed upper bound of the seismicity rate in the well "
+              "supports of the SR region, for eq:constants",
+              R_BOUND_IN_BACKGROUND_RATES * plant.background_rate, display_unit="events/yr",
+              min=0.0),
+        param("n_demand", "1", f"number of demand rows used, 0..{N_R_MAX} (0: eq:Q)", 1,
+              type="Integer", min=0, max=N_R_MAX),
+    ]
+    W = default_weights()
+    rows += [param(f"W[{r + 1},{j + 1}]", "1", f"participation of well "
+                   f"{regions.well_names[j]} in demand row {r + 1} (eq:restriction)",
+                   float(W[r, j])) for r in range(N_R_MAX) for j in range(n)]
+    rows += [param(f"B0_incidence[{i + 1},{j + 1}]", "1", f"weight of well "
+                   f"{regions.well_names[j]} in B0 row {regions.names[i]} (eq:B01: 1 if its "
+                   f"support lies in the region)", float(regions.incidence[i, j]))
+             for i in range(m) for j in range(n)]
+    rows += [
+        param("rate_limit", "1", "1: enforce |Q_i| <= Q_max with anti-windup; 0: no limit",
+              0, type="Integer", min=0, max=1),
+        param("Q_max", "m3/s", "well-rate limit, used when rate_limit = 1", 1.0,
+              display_unit="m3/d", min=0.0),
+    ]
+    return VariableTable(rows)

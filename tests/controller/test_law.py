@@ -1,0 +1,332 @@
+"""The controller's numerics alone: the law against eq:Q/eq:Qr, sampled closed loops on
+a known uncertain plant, the unit conversion, the checks, the weights and the limits."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import lsq_linear, minimize
+
+from controller_fmu.gains import PaperGains, exponents, gains_to_si
+from controller_fmu.law import SampledSuperTwisting, SuperTwistingLaw, spow, tracking_errors
+from controller_fmu.nominal import check_constants, nominal_B0, output_regions
+from controller_fmu.saturation import limit_rates
+from controller_fmu.table import default_weights
+from controller_fmu.weights import cost, optimise_weights, scenario_pattern
+from fmi_facade.variables import SECONDS_PER_DAY as DAY, SECONDS_PER_YEAR as YR
+from plant_fmu.parameters import PlantParameters
+
+REGIONS = output_regions()
+PLANT = PlantParameters()
+SI = PaperGains().si()
+B0 = nominal_B0(REGIONS, SI["beta0"], PLANT.thickness)
+W1 = default_weights()[:1]
+W2 = optimise_weights(B0, scenario_pattern(2, 29), starts=4).W
+
+
+def uncertainty(seed: int, norm: float, symmetric: bool = False) -> np.ndarray:
+    """I + Delta B with ||Delta B|| = norm < 1 (eq:DeltaBbound)."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(6, 6))
+    if symmetric:
+        Qo, _ = np.linalg.qr(A)
+        return np.eye(6) + Qo @ np.diag(np.linspace(-norm, norm, 6)) @ Qo.T
+    return np.eye(6) + norm * A / np.linalg.norm(A, 2)
+
+
+# ----- the law ------------------------------------------------------------------------------
+def test_signed_power_is_elementwise_and_odd():
+    x = np.array([-4.0, -1.0, 0.0, 2.25])
+    assert np.array_equal(spow(x, 0.5), [-2.0, -1.0, 0.0, 1.5])
+    assert np.array_equal(spow(x, 0.0), [-1.0, -1.0, 0.0, 1.0])
+
+
+def test_errors_follow_eq_error():
+    sigma = tracking_errors([2.0, 3.0], [5.0], [1.0, 1.0], [1.0], gamma10=2.0, R0star=0.5)
+    assert np.array_equal(sigma, [1.0, 2.0, 4.0])
+
+
+def test_without_demand_rows_the_law_is_eq_Q():
+    law = SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0)
+    rng = np.random.default_rng(1)
+    sigma, nu = rng.normal(scale=1e5, size=6), rng.normal(scale=1e-2, size=6)
+    B0_right = B0.T @ np.linalg.inv(B0 @ B0.T)  # B0^+ = B0^T (B0 B0^T)^-1
+    expected = B0_right @ (-SI["K1"] * np.sqrt(np.abs(sigma)) * np.sign(sigma) + nu)
+    Q = law.command(sigma, nu, []).Q
+    assert np.allclose(Q, expected, rtol=1e-12, atol=0)
+    assert np.allclose(B0 @ Q, law.feedback(sigma, nu), rtol=1e-12)
+
+
+def test_demand_term_is_minimum_norm_and_feedback_stays_in_null_space():
+    law = SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1)
+    D = np.array([-2.0])
+    Q0 = law.command(np.zeros(6), np.zeros(6), D).Q
+    assert np.allclose(Q0, W1[0] * D[0] / (W1[0] @ W1[0]), rtol=1e-13)
+    v = np.random.default_rng(2).normal(size=6)
+    Qv = law.command(np.zeros(6), v, [0.0]).Q
+    assert abs(W1[0] @ Qv) < 1e-13 * np.linalg.norm(W1) * np.linalg.norm(Qv)
+    assert np.allclose(B0 @ Qv, v, rtol=1e-10)  # B0 W̄ (B0 W̄)^+ = I
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e9, 1e9, allow_nan=False), min_size=6, max_size=6),
+       st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=6, max_size=6),
+       st.floats(-1e3, 1e3, allow_nan=False), st.floats(-1e3, 1e3, allow_nan=False))
+def test_demand_holds_whatever_sigma(sigma, nu, d1, d2):
+    for W, D in ((W1, np.array([d1])), (W2, np.array([d1, d2]))):
+        Q = SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W).command(sigma, nu, D).Q
+        scale = max(np.linalg.norm(D), np.linalg.norm(W) * np.linalg.norm(Q))
+        assert np.linalg.norm(W @ Q - D) <= 1e-12 * scale
+
+
+# ----- sampled closed loop on a known uncertain plant ----------------------------------
+def closed_loop(law, M, H, T, sigma0, d_integral, D_of_t, check_demand=True):
+    """sigma' = M B0 Q + d(t) integrated exactly over each hold interval."""
+    ctrl = SampledSuperTwisting(law)
+    sigma = np.array(sigma0, float)
+    out = ctrl.start(sigma, D_of_t(0.0))
+    history = []
+    for k in range(int(round(T / H))):
+        t = k * H
+        sigma = sigma + H * M @ (B0 @ out.Q) + d_integral(t, t + H)
+        D = D_of_t(t + H)
+        out = ctrl.step(H, sigma, D)
+        if check_demand:
+            scale = max(np.linalg.norm(D), np.linalg.norm(law.W) * np.linalg.norm(out.Q))
+            assert np.linalg.norm(law.W @ out.Q - D) <= 1e-12 * scale
+        history.append(sigma.copy())
+    return np.array(history)
+
+
+def test_super_twisting_band_shrinks_with_H_squared():
+    """l = -1: after reaching, |sigma| stays in a band of order K2 H^2 (discrete ST)."""
+    rng = np.random.default_rng(3)
+    M = uncertainty(3, 0.4)
+    amp = 0.5e6 / YR * rng.uniform(0.5, 1.0, 6)  # 0.5 MPa/yr, |d'| ~ 3 MPa/yr^2
+    w = 2 * np.pi / YR * rng.uniform(0.5, 2.0, 6)
+    phase = rng.uniform(0, 2 * np.pi, 6)
+
+    def d_integral(t0, t1):
+        return amp / w * (np.cos(w * t0 + phase) - np.cos(w * t1 + phase))
+
+    def demand(t):  # seasonal extraction
+        return np.array([-1.5 * (1 + 0.3 * np.sin(2 * np.pi * t / YR))])
+
+    law = SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1)
+    steps = np.array([4.0, 2.0, 1.0, 0.5]) * DAY
+    bands = []
+    for H in steps:
+        s = closed_loop(law, M, H, 3 * YR, 1e5 * np.sign(rng.normal(size=6)), d_integral, demand)
+        bands.append(np.abs(s[-len(s) // 3:]).max())
+    order = np.polyfit(np.log(steps), np.log(bands), 1)[0]
+    assert 1.7 < order < 2.3, order
+    assert np.all((np.array(bands) / (SI["K2"][0] * steps**2) > 0.3)
+                  & (np.array(bands) / (SI["K2"][0] * steps**2) < 10))
+
+
+def test_linear_law_decays_exponentially_at_the_predicted_rate():
+    """l = 0 is PI: with a constant perturbation sigma -> 0 exponentially. The sampled
+    loop in (sigma, nu - nu*) is x_k+1 = (I + H A) x_k with
+    A = [[-M K1, M], [-K2, 0]], so the rate is -log rho(I + H A) / H, which tends to
+    -max Re eig(A) as H -> 0. The last channel is made slowest so that one mode
+    dominates the fit."""
+    K1, K2 = gains_to_si(np.r_[np.full(5, 0.1), 0.02], np.r_[np.full(5, 1e-3), 4e-5], 0.0)
+    law = SuperTwistingLaw(B0, K1, K2, 0.0, W1)
+    M = uncertainty(5, 0.4)
+    d = np.random.default_rng(5).normal(scale=1e-2, size=6)  # constant perturbation [Pa/s]
+    H = DAY
+    s = closed_loop(law, M, H, 3000 * DAY, np.full(6, 1e5), lambda t0, t1: d * (t1 - t0),
+                    lambda t: np.array([-1.0]))
+    t = H * np.arange(1, len(s) + 1)
+    window = t > 1000 * DAY
+    rate = -np.polyfit(t[window], np.log(np.linalg.norm(s[window], axis=1)), 1)[0]
+    A = np.block([[-M @ np.diag(K1), M], [-np.diag(K2), np.zeros((6, 6))]])
+    discrete = -np.log(np.abs(np.linalg.eigvals(np.eye(12) + H * A)).max()) / H
+    continuous = -np.linalg.eigvals(A).real.max()
+    assert rate == pytest.approx(discrete, rel=1e-4)
+    assert rate == pytest.approx(continuous, rel=5e-3)
+    assert np.linalg.norm(s[-1]) < 1e-3 * np.linalg.norm(s[0])
+
+
+# ----- units --------------------------------------------------------------------------------
+def test_paper_gains_in_si():
+    assert SI["K1"][0] == pytest.approx(1.5e-2 * 1e3 / 86400.0, rel=1e-15)
+    assert SI["K2"][0] == pytest.approx(1.1e-4 * 1e6 / 86400.0**2, rel=1e-15)
+    assert SI["gamma10"] == pytest.approx(5.52e-2)
+    assert SI["beta0"] == pytest.approx(0.8 * 5.7e-10)
+    # Levant's tuning K1 = 1.5 sqrt(L), K2 = 1.1 L with one L: the paper's gains are a pair.
+    L = PaperGains().K2 / 1.1
+    assert PaperGains().K1 == pytest.approx(1.5 * np.sqrt(L), rel=1e-12)
+
+
+@pytest.mark.parametrize("l", [-1.0, -0.5, 0.0])
+def test_si_law_equals_paper_unit_law(l):
+    """The same physical run in (Pa, s, m^3/s) and in (MPa, day, m^3/day)."""
+    P, T = 1e6, DAY
+    K1p, K2p = np.full(6, 1.5e-2), np.full(6, 1.1e-4)
+    K1, K2 = gains_to_si(K1p, K2p, l)
+    si = SampledSuperTwisting(SuperTwistingLaw(B0, K1, K2, l, W1))
+    paper = SampledSuperTwisting(SuperTwistingLaw(B0 / P, K1p, K2p, l, W1))
+    rng = np.random.default_rng(7)
+    H = 0.7 * DAY
+    for k in range(50):
+        sigma, D = rng.normal(scale=2e5, size=6), rng.normal(scale=2.0, size=1)
+        if k == 0:
+            a, b = si.start(sigma, D), paper.start(sigma / P, D * T)
+        else:
+            a, b = si.step(H, sigma, D), paper.step(H / T, sigma / P, D * T)
+        assert np.allclose(b.Q / T, a.Q, rtol=0, atol=1e-12 * np.abs(a.Q).max())
+        assert np.allclose(paper.nu * P / T, si.nu, rtol=0, atol=1e-12 * np.abs(si.nu).max())
+
+
+def test_exponents():
+    assert exponents(-1.0) == (0.5, 0.0)
+    assert exponents(0.0) == (1.0, 1.0)
+
+
+# ----- refusals ----------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs, message", [
+    ({"W": np.ones((1, 29))}, "B0 W̄ must have full row rank"),
+    ({"W": np.vstack([W1, 2 * W1])}, "W must have full row rank"),
+    ({"l": 0.5}, "l must lie in [-1, 0]"),
+    ({"l": -1.5}, "l must lie in [-1, 0]"),
+    ({"K1": -1.0}, "K1 must be a positive diagonal"),
+    ({"K2": 0.0}, "K2 must be a positive diagonal"),
+    ({"W": np.ones((24, 29))}, "n_r + m <= n"),
+    ({"Q_max": 0.0}, "Q_max must be positive"),
+    ({"W": np.full((1, 29), np.nan)}, "W entries must be finite"),
+])
+def test_law_refuses_bad_configurations(kwargs, message):
+    args = {"B0": B0, "K1": SI["K1"], "K2": SI["K2"], "l": -1.0, "W": W1} | kwargs
+    with pytest.raises(ValueError, match=re.escape(message)):
+        SuperTwistingLaw(**args)
+
+
+def test_B0_without_a_well_in_a_region_is_refused():
+    e = REGIONS.incidence.copy()
+    e[0] = 0.0
+    with pytest.raises(ValueError, match="B0 must have full row rank"):
+        SuperTwistingLaw(nominal_B0(REGIONS, SI["beta0"], 200.0, e), 1.0, 1.0, -1.0)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"beta0": 2.0 * 5.7e-10}, "beta0 < 2 beta"),
+    ({"gamma10": 1e-7}, r"\|Delta B_R\| < 1"),
+    ({"R0star": -1.0}, "R0star must be positive"),
+])
+def test_constants_of_the_proof_are_checked(change, message):
+    args = {"beta0": SI["beta0"], "beta": PLANT.compressibility, "gamma10": SI["gamma10"],
+            "R0star": SI["R0star"], "gamma1_max": PLANT.gamma1_max,
+            "R_bound": 100 * PLANT.background_rate} | change
+    with pytest.raises(ValueError, match=message):
+        check_constants(**args)
+
+
+def test_paper_constants_pass_the_checks():
+    check_constants(SI["beta0"], PLANT.compressibility, SI["gamma10"], SI["R0star"],
+                    PLANT.gamma1_max, 100 * PLANT.background_rate)
+
+
+def test_B0_follows_eq_B01():
+    for i in range(6):
+        for j in range(29):
+            inside = REGIONS.incidence[i, j] == 1
+            expected = REGIONS.sign[i] / (SI["beta0"] * 200.0 * REGIONS.area[i]) if inside else 0
+            assert B0[i, j] == pytest.approx(expected, rel=1e-15)
+    assert np.all(REGIONS.incidence.sum(axis=0) == 1)  # each well in exactly one region
+    assert REGIONS.area.sum() == pytest.approx(886e6, rel=0.01)
+
+
+# ----- weights -----------------------------------------------------------------------------
+def test_cost_is_the_stacked_minimum_norm_inverse():
+    """W̄ (B0 W̄)^+ = first m columns of pinv([B0; W]) (same minimum-norm solution)."""
+    stacked = np.linalg.pinv(np.vstack([B0, W1]))[:, :6]
+    assert cost(B0, W1) == pytest.approx(np.linalg.norm(stacked, 2), rel=1e-10)
+
+
+@pytest.mark.parametrize("scenario", [1, 2])
+def test_optimised_weights_respect_pattern_and_bounds_and_beat_ones(scenario):
+    pattern = scenario_pattern(scenario, 29)
+    result = optimise_weights(B0, pattern, starts=8)
+    on = pattern != 0
+    assert np.all(result.W[~on] == 0)
+    assert np.all((result.W[on] >= 0.8) & (result.W[on] <= 1.2))
+    assert result.cost_ones == np.inf  # W constant on every region is singular
+    assert np.isfinite(result.cost) and result.cost == pytest.approx(cost(B0, result.W))
+    rng = np.random.default_rng(11)
+    for _ in range(20):  # no random admissible W does better
+        W = np.where(on, rng.uniform(0.8, 1.2, pattern.shape), 0.0)
+        assert cost(B0, W) >= result.cost
+
+
+def test_optimiser_matches_brute_force_on_a_small_problem():
+    """2 regions x 3 wells: every corner of [0.8, 1.2]^6 enumerated."""
+    small = np.array([[1.0, 1, 1, 0, 0, 0], [0, 0, 0, -0.5, -0.5, -0.5]])
+    corners = np.array(np.meshgrid(*[[0.8, 1.2]] * 6)).reshape(6, -1).T
+    best = min(cost(small, c[None, :]) for c in corners)
+    assert optimise_weights(small, np.ones((1, 6)), starts=8).cost <= best * (1 + 1e-9)
+
+
+# ----- rate limits -------------------------------------------------------------------------
+def qp_reference(q, W, D, u):
+    res = minimize(lambda x: 0.5 * np.sum((x - q) ** 2), np.clip(q, -u, u), jac=lambda x: x - q,
+                   method="SLSQP", bounds=[(-u, u)] * len(q),
+                   constraints=[{"type": "eq", "fun": lambda x: W @ x - D, "jac": lambda x: W}],
+                   options={"ftol": 1e-15, "maxiter": 500})
+    return res.x
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_limits_project_onto_box_and_demand(seed):
+    rng = np.random.default_rng(seed)
+    W = W2 if seed % 2 else W1
+    q = rng.normal(scale=1.0, size=29)
+    D = rng.uniform(-3, 3, size=W.shape[0])
+    out = limit_rates(q, W, D, 0.6)
+    assert out.active and out.feasible
+    assert np.all(np.abs(out.Q) <= 0.6 * (1 + 1e-14))
+    assert np.linalg.norm(W @ out.Q - D) <= 1e-12 * np.linalg.norm(D)
+    assert np.allclose(out.Q, qp_reference(q, W, D, 0.6), atol=1e-6)
+
+
+def test_infeasible_demand_meets_the_nearest_deliverable_demand():
+    D = np.array([-40.0])  # more than 29 wells at 1 m^3/s with weights <= 1.2 can extract
+    law = SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1, Q_max=1.0)
+    out = law.command(np.zeros(6), np.zeros(6), D)
+    assert not out.feasible and out.active
+    best = lsq_linear(W1, D, bounds=(-1.0, 1.0)).x
+    assert W1 @ out.Q == pytest.approx(W1 @ best, rel=1e-12)
+    assert np.allclose(out.Q, -1.0)  # every participating well at the limit
+
+
+def test_limits_without_demand_rows_clip():
+    q = np.linspace(-2, 2, 29)
+    assert np.array_equal(limit_rates(q, np.zeros((0, 29)), np.zeros(0), 1.0).Q,
+                          np.clip(q, -1, 1))
+
+
+def test_anti_windup_freezes_nu_while_the_limit_is_pushed():
+    """A perturbation the limited wells cannot reject for 200 days, then none: nu stays
+    put while the limit is pushed (no wind-up), W Q = D and |Q| <= Q_max hold throughout,
+    and the loop recovers to the unlimited band once the perturbation is gone."""
+    Q_max = 0.4  # unlimited rejection of d needs about 0.67 m^3/s per well
+    ctrl = SampledSuperTwisting(SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1, Q_max))
+    sigma = np.zeros(6)
+    out = ctrl.start(sigma, [-1.0])
+    nus, active = [], []
+    for k in range(800):
+        d = np.full(6, 0.05) if k < 200 else np.zeros(6)  # 1.6 MPa/yr
+        sigma = sigma + DAY * (B0 @ out.Q + d)
+        out = ctrl.step(DAY, sigma, [-1.0])
+        assert np.all(np.abs(out.Q) <= Q_max * (1 + 1e-14)) and out.feasible
+        assert abs(W1 @ out.Q + 1.0) <= 1e-12
+        nus.append(ctrl.nu.copy())
+        active.append(out.active)
+    nus = np.array(nus)
+    assert all(active[50:200])
+    assert np.array_equal(nus[50], nus[199])  # frozen, not integrating K2 H each day
+    assert np.abs(nus[199]).max() < 0.1 * 150 * DAY * SI["K2"][0]
+    assert not active[-1] and np.abs(sigma).max() < 1e3
