@@ -190,3 +190,44 @@ def test_parameter_cannot_change_while_stepping(plant_fmu_path):
     with started(plant_fmu_path, "late") as fmu:
         with pytest.raises(FmuCallError, match="cannot be set in the step state"):
             fmu.set({"diffusivity": 1.0})
+
+
+SELF_CONTAINED = """
+import json, sys
+import fmpy
+from fmpy.fmi2 import FMU2Slave
+path, n = sys.argv[1], int(sys.argv[2])
+md = fmpy.read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+unzip = fmpy.extract(path)
+f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="ReservoirPlant",
+              instanceName="alone")
+f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
+f.exitInitializationMode()
+for k in range(n):
+    f.setReal([vr[f"Q[{i}]"] for i in range(1, 30)], [-2.0] * 29)
+    f.doStep(currentCommunicationPoint=k * 86400.0, communicationStepSize=86400.0)
+y = f.getReal([v.valueReference for v in md.modelVariables if v.causality == "output"])
+f.terminate(); f.freeInstance()
+import plant_fmu
+print(json.dumps({"y": y, "from_fmu": plant_fmu.__file__.startswith(str(unzip))}))
+"""
+
+
+def test_fmu_runs_from_its_own_resources(plant_fmu_path, tmp_path):
+    """A fresh interpreter that never imported our packages: the FMU's own copy of the
+    code and of the geometry file runs, and gives the pure model's outputs."""
+    import json
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run([sys.executable, "-c", SELF_CONTAINED, str(plant_fmu_path), "20"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert result["from_fmu"]
+    model = ReservoirModel()
+    for _ in range(20):
+        model.step(np.full(29, -2.0), DAY)
+    np.testing.assert_allclose(result["y"], model.outputs(), rtol=1e-12, atol=0)
