@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_fmu.history import load_production, uniform_well_fluxes
-from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW
+from plant_fmu.history import load_production
+from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, history_steps
 
 from .fmu_instance import FmuInstance
 
@@ -23,7 +23,6 @@ def run_history_fmu(fmu_path: Path, out_dir: Path, step: float, stop: float | No
     production = load_production()
     t0 = production.start
     stop = WINDOW[1] if stop is None else t0 + stop
-    n = int(np.ceil((stop - t0) / step - 1e-9))
     with FmuInstance(fmu_path, "plant") as plant:
         outputs = [v.name for v in plant.description.modelVariables if v.causality == "output"]
         units = [plant.variables[name].unit or "1" for name in outputs]
@@ -33,12 +32,13 @@ def run_history_fmu(fmu_path: Path, out_dir: Path, step: float, stop: float | No
         plant.setup(t0)
         plant.enter_initialization()
         plant.exit_initialization()
-        t = t0 + step * np.arange(n + 1)
+        t, fluxes = history_steps(production, step, stop, n_wells)
+        n = len(t) - 1
         rows = np.empty((n + 1, len(outputs) + 1))
         rows[:, 0] = t
         rows[0, 1:] = y.get()
-        for k in range(n):
-            q.set(uniform_well_fluxes(production.mean_reservoir_rate(t[k], t[k + 1]), n_wells))
+        for k, Q in enumerate(fluxes):
+            q.set(Q)
             plant.step(t[k], t[k + 1] - t[k])
             rows[k + 1, 1:] = y.get()
             if progress and k % 500 == 0:

@@ -121,11 +121,3 @@ class VariableTable:
 
     def start_values(self) -> list[float]:
         return [0.0 if v.start is None else float(v.start) for v in self.rows]
-
-    def markdown(self) -> str:
-        """A table of the variables for the docs."""
-        lines = ["| name | causality | unit | description |", "| --- | --- | --- | --- |"]
-        for v in self.rows:
-            lines.append(f"| `{v.name}` | {v.causality} | {v.display_unit or v.unit} | "
-                         f"{v.description} |")
-        return "\n".join(lines)

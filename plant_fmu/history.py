@@ -63,10 +63,6 @@ class ProductionHistory:
         rate = np.where(inside, self.bcm_per_year[np.clip(k, 0, len(self.years) - 1)], 0.0)
         return rate * 1e9 / SECONDS_PER_YEAR
 
-    def reservoir_rate(self, t, factor: float = RESERVOIR_M3_PER_SURFACE_M3):
-        """Total extraction as a reservoir volume flux [m^3/s], positive."""
-        return factor * self.surface_rate(t)
-
     def mean_reservoir_rate(self, t0: float, t1: float,
                             factor: float = RESERVOIR_M3_PER_SURFACE_M3) -> float:
         """Average total extraction over [t0, t1] [m^3/s]: exact volume, whatever the step."""

@@ -28,20 +28,27 @@ class HistoryRun:
         return float(np.interp(t1, self.t, events) - np.interp(t0, self.t, events))
 
 
+def history_steps(production: ProductionHistory, step: float, stop: float, n_wells: int,
+                  factor: float = RESERVOIR_M3_PER_SURFACE_M3):
+    """The grid t_k = t_0 + k H up to ``stop`` and, per step, the well fluxes that extract
+    exactly the produced volume of [t_k, t_k+1], spread equally over the wells."""
+    n = int(np.ceil((stop - production.start) / step - 1e-9))
+    t = production.start + step * np.arange(n + 1)
+    fluxes = (uniform_well_fluxes(production.mean_reservoir_rate(t[k], t[k + 1], factor), n_wells)
+              for k in range(n))
+    return t, fluxes
+
+
 def run_history(model: ReservoirModel, production: ProductionHistory | None = None,
                 step: float = 86400.0, stop: float | None = None,
                 factor: float = RESERVOIR_M3_PER_SURFACE_M3) -> HistoryRun:
     """Step the model from the start of the data to ``stop`` (default Jan 2023)."""
     production = production or load_production()
-    t0 = production.start
-    stop = WINDOW[1] if stop is None else stop
-    n = int(np.ceil((stop - t0) / step - 1e-9))
-    t = t0 + step * np.arange(n + 1)
-    out = np.empty((n + 1, len(model.outputs())))
+    t, fluxes = history_steps(production, step, WINDOW[1] if stop is None else stop,
+                              model.n_wells, factor)
+    out = np.empty((len(t), len(model.outputs())))
     out[0] = model.outputs()
-    for k in range(n):
-        Q = uniform_well_fluxes(production.mean_reservoir_rate(t[k], t[k + 1], factor),
-                                model.n_wells)
+    for k, Q in enumerate(fluxes):
         if not model.step(Q, t[k + 1] - t[k]):
             raise FloatingPointError(f"the history run left finite values at t = {t[k]} s")
         out[k + 1] = model.outputs()
