@@ -31,9 +31,9 @@ import numpy as np
 
 from fmi_facade.slave import TableSlave
 
-from .gains import gains_to_si
-from .law import SampledSuperTwisting, SuperTwistingLaw, tracking_errors
-from .nominal import check_constants, nominal_B0, output_regions
+from .configure import build_law
+from .law import SampledSuperTwisting, tracking_errors
+from .nominal import output_regions
 from .table import N_R_MAX, controller_table
 
 
@@ -45,17 +45,11 @@ class SuperTwistingController(TableSlave):
         super().__init__(**kwargs)
         t, regions = self.TABLE, output_regions()
         self.regions = regions
-        m, n = regions.m, regions.n
-        self._m_u = m - 1
         self._vr = {name: np.array(t.vrs(name)) for name in
-                    ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual",
-                     "K1", "K2")}
-        self._vr_W = np.array([[t.vr(f"W[{r + 1},{j + 1}]") for j in range(n)]
-                               for r in range(N_R_MAX)])
-        self._vr_E = np.array([[t.vr(f"B0_incidence[{i + 1},{j + 1}]") for j in range(n)]
-                               for i in range(m)])
+                    ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}
         self._parameter_vrs = np.array([i for i, v in enumerate(t.rows)
                                         if v.causality == "parameter"])
+        self._input_vrs = np.concatenate([self._vr[g] for g in ("y_u", "y_R", "r_u", "r_R", "D")])
         self._built_for: bytes | None = None
         self.controller: SampledSuperTwisting | None = None
 
@@ -67,37 +61,21 @@ class SuperTwistingController(TableSlave):
         key = self.values[self._parameter_vrs].tobytes()
         if key == self._built_for:
             return  # getReal in initialization mode rebuilds on every call
-        p = self._p
-        n_demand = p("n_demand")
-        if n_demand not in range(N_R_MAX + 1):
-            raise ValueError(f"n_demand must be an integer in 0..{N_R_MAX}, got {n_demand!r}")
-        for name in ("gain_pressure_unit", "gain_time_unit"):
-            if not (np.isfinite(p(name)) and p(name) > 0):
-                raise ValueError(f"{name} must be positive and finite, got {p(name)!r}")
-        check_constants(p("beta0"), p("beta"), p("gamma10"), p("R0star"), p("gamma1_max"),
-                        p("R_bound"))
-        B0 = nominal_B0(self.regions, p("beta0"), p("thickness"), self.values[self._vr_E])
-        l = p("l")
-        if not (np.isfinite(l) and -1.0 <= l <= 0.0):
-            raise ValueError(f"l must lie in [-1, 0] (eq:Q), got {l!r}")
-        K1, K2 = gains_to_si(self.values[self._vr["K1"]], self.values[self._vr["K2"]], l,
-                             p("gain_pressure_unit"), p("gain_time_unit"))
-        rate_limit = p("rate_limit")
-        if rate_limit not in (0, 1):
-            raise ValueError(f"rate_limit must be 0 or 1, got {rate_limit!r}")
-        W = self.values[self._vr_W][: int(n_demand)]
-        law = SuperTwistingLaw(B0, K1, K2, l, W, p("Q_max") if rate_limit else None)
+        names = self.TABLE.rows
+        law = build_law({names[vr].name: float(self.values[vr]) for vr in self._parameter_vrs},
+                        self.regions)
         self.controller = SampledSuperTwisting(law)
         self._built_for = key
 
     # ----- inputs and outputs ---------------------------------------------------------------
     def _samples(self) -> tuple[np.ndarray, np.ndarray] | str:
         """(sigma, D) from the inputs, or a message naming the first bad input."""
-        for group in ("y_u", "y_R", "r_u", "r_R", "D"):
-            vals = self.values[self._vr[group]]
-            bad = np.flatnonzero(~np.isfinite(vals))
-            if bad.size:
-                return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
+        if not np.isfinite(self.values[self._input_vrs]).all():
+            for group in ("y_u", "y_R", "r_u", "r_R", "D"):
+                vals = self.values[self._vr[group]]
+                bad = np.flatnonzero(~np.isfinite(vals))
+                if bad.size:
+                    return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
         v = lambda g: self.values[self._vr[g]]
         sigma = tracking_errors(v("y_u"), v("y_R"), v("r_u"), v("r_R"), self._p("gamma10"),
                                 self._p("R0star"))

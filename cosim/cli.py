@@ -1,4 +1,5 @@
-"""``cosim``: build the FMUs, run the uncontrolled history, validate FMUs.
+"""``cosim``: build the FMUs, run scenarios through them, plot, list, validate, and study
+mesh convergence.
 
 Errors are printed as one line on stderr with a non-zero exit code; ``--debug`` shows the
 traceback instead.
@@ -6,6 +7,7 @@ traceback instead.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -13,45 +15,116 @@ from pathlib import Path
 DEFAULT_FMU_DIR = Path("fmus")
 
 
-def _progress(done: int, total: int, _start=[None]) -> None:
-    now = time.perf_counter()
-    if _start[0] is None or done <= 1:
-        _start[0] = now
-    elapsed = now - _start[0]
-    eta = elapsed / done * (total - done) if done else 0.0
-    width = 30
-    filled = int(width * done / total)
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}% "
-          f"ETA {eta:5.1f} s", end="", file=sys.stderr, flush=True)
-    if done >= total:
-        print(file=sys.stderr)
+class Progress:
+    """A one-line progress bar with ETA on stderr (only on a terminal unless forced)."""
+
+    def __init__(self, label: str, enabled: bool):
+        self.label, self.enabled, self.first = label, enabled, None
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if self.first is None or done < self.first[1]:
+            self.first = (time.perf_counter(), done)
+        start, done0 = self.first
+        rate = (done - done0) / (time.perf_counter() - start) if done > done0 else 0.0
+        eta = (total - done) / rate if rate else float("nan")
+        filled = int(30 * done / total)
+        print(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] {100 * done / total:5.1f}% "
+              f"ETA {eta:5.1f} s", end="", file=sys.stderr, flush=True)
+        if done >= total:
+            print(file=sys.stderr)
+
+
+def _set_overrides(items: list[str]) -> dict[str, dict[str, float]]:
+    """``--set plant.refinement=2`` -> {"plant": {"refinement": 2.0}}."""
+    out: dict[str, dict[str, float]] = {}
+    for item in items or ():
+        key, eq, value = item.partition("=")
+        section, dot, name = key.partition(".")
+        if not eq or not dot or section not in ("plant", "controller") or not name:
+            raise ValueError(f"--set {item!r}: expected plant.NAME=VALUE or "
+                             f"controller.NAME=VALUE")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not math.isfinite(number):
+            raise ValueError(f"--set {item!r}: {value!r} is not a finite number")
+        out.setdefault(section, {})[name] = number
+    return out
+
+
+def load(args):
+    from .durations import parse_duration
+    from .scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    return scenario.with_options(
+        step=parse_duration(args.step) if args.step else None,
+        duration=parse_duration(args.stop) if args.stop else None,
+        ordering={"gs": "gauss-seidel", "jacobi": "jacobi"}.get(args.ordering, args.ordering),
+        record_every=args.record_every, overrides=_set_overrides(args.set))
 
 
 def cmd_build(args) -> int:
-    from controller_fmu.build import build_controller_fmu
-    from plant_fmu.build import build_plant_fmu
-    for build in (build_plant_fmu, build_controller_fmu):
-        path = build(args.out, force=args.force)
+    from .run import build_fmus
+    for path in build_fmus(args.out) if not args.force else _force_build(args.out):
         print(path)
     return 0
 
 
-def cmd_history(args) -> int:
+def _force_build(out):
+    from controller_fmu.build import build_controller_fmu
     from plant_fmu.build import build_plant_fmu
+    return build_plant_fmu(out, force=True), build_controller_fmu(out, force=True)
 
-    from .durations import parse_duration
-    from .history_run import run_history_fmu
-    step = parse_duration(args.step)
-    stop = parse_duration(args.stop) if args.stop else None
-    fmu = build_plant_fmu(args.fmus)
-    summary = run_history_fmu(fmu, Path(args.out), step, stop,
-                              progress=None if args.quiet else _progress)
-    if not args.quiet:
-        _progress(1, 1)
-    print(f"cumulative events Dec 1991 - Jan 2023: {summary['events_dec1991_jan2023']:.1f} "
-          f"(observed {summary['events_observed']}); mean pressure "
-          f"{summary['u_mean_start_MPa']:.1f} -> {summary['u_mean_end_MPa']:.1f} MPa; "
-          f"results in {args.out}/")
+
+def cmd_run(args) -> int:
+    scenario = load(args)
+    out = Path(args.out or Path("results") / scenario.name)
+    progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
+    if scenario.kind == "history":
+        from .history_run import run_history_fmu
+        summary = run_history_fmu(scenario, args.fmus, out, progress)
+        print(f"{scenario.name}: cumulative events Dec 1991 - Jan 2023: "
+              f"{summary['events_dec1991_jan2023']:.1f} (observed {summary['events_observed']});"
+              f" mean pressure {summary['u_mean_start_MPa']:.1f} -> "
+              f"{summary['u_mean_end_MPa']:.1f} MPa")
+    else:
+        from .run import run_closed_loop
+        summary = run_closed_loop(scenario, args.fmus, out, progress)
+        print(f"{scenario.name}: {summary['steps']} steps of {summary['step_s']:g} s "
+              f"({summary['ordering']}) in {summary['wall_time_loop_s']:.2f} s "
+              f"(+ {summary['wall_time_spin_up_s']:.2f} s spin-up)")
+        print(f"  events {summary['events']:.1f} (uncontrolled {summary['events_uncontrolled']:.1f}"
+              f", no intervention R* t {summary['events_background']:.1f})")
+        if summary["pressure_error_max_after_transient_MPa"] is not None:
+            print(f"  max pressure error after the transient "
+                  f"{summary['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
+                  f"max {summary['sr_deviation_max_after_transient_events_per_yr']:.3g}, mean "
+                  f"{summary['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
+        print(f"  demand residual max {summary['demand_residual_max_relative']:.2g} (relative);"
+              f" sum Q - sum D over the run {summary['balance_gap_Mm3']:.4g} Mm3")
+    if not args.no_plots:
+        from .plots import plot_results
+        plot_results(out)
+    print(f"results in {out}/")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .plots import plot_results
+    for path in plot_results(Path(args.results)):
+        print(path)
+    return 0
+
+
+def cmd_list(args) -> int:
+    from .scenario import DEFAULT_SCENARIO, builtin_scenarios, load_scenario
+    for name, path in builtin_scenarios().items():
+        s = load_scenario(path)
+        mark = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name:12s} {s.description}{mark}")
     return 0
 
 
@@ -70,6 +143,30 @@ def cmd_validate(args) -> int:
     return min(problems, 255)
 
 
+def cmd_convergence(args) -> int:
+    from .convergence import mesh_convergence
+    scenario = load(args)
+    levels = [int(x) for x in args.levels.split(",")] if "," in args.levels else \
+        list(range(int(args.levels.split("-")[0]), int(args.levels.split("-")[-1]) + 1))
+    table = mesh_convergence(scenario, levels, progress=print if not args.quiet else None)
+    print(table)
+    return 0
+
+
+def _scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", help="built-in name (cosim list) or TOML file; "
+                                               "default scenario-1")
+    p.add_argument("--step", help="communication step H, e.g. 6h, 1d (default: the "
+                                  "scenario's)")
+    p.add_argument("--stop", help="duration from the scenario's start, e.g. 5y, 6mo")
+    p.add_argument("--ordering", choices=["gs", "gauss-seidel", "jacobi"],
+                   help="Gauss-Seidel (default) or Jacobi")
+    p.add_argument("--record-every", type=int, help="write every k-th communication point")
+    p.add_argument("--set", action="append", metavar="SECTION.NAME=VALUE",
+                   help="override an FMU parameter, e.g. plant.refinement=1 (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -80,17 +177,32 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
 
-    h = sub.add_parser("history", help="the plant FMU alone under the historical extraction")
-    h.add_argument("--step", default="1d", help="communication step, e.g. 6h, 1d (default 1d)")
-    h.add_argument("--stop", help="duration from the start of the data (default: to Jan 2023)")
-    h.add_argument("--out", default="results/history", help="output folder")
-    h.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
-    h.add_argument("--quiet", action="store_true", help="no progress bar")
-    h.set_defaults(func=cmd_history)
+    r = sub.add_parser("run", help="run a scenario through the FMUs; write results, "
+                                   "summary and plots")
+    _scenario_options(r)
+    r.add_argument("--out", help="output folder (default: results/SCENARIO)")
+    r.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR,
+                   help="FMU folder, built when missing or stale (default: fmus)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    r.set_defaults(func=cmd_run)
+
+    pl = sub.add_parser("plot", help="redraw the plots of a results folder")
+    pl.add_argument("results", help="folder written by cosim run")
+    pl.set_defaults(func=cmd_plot)
+
+    ls = sub.add_parser("list", help="list the built-in scenarios")
+    ls.set_defaults(func=cmd_list)
 
     v = sub.add_parser("validate", help="fmpy validation; exit code = number of problems")
     v.add_argument("fmus", nargs="+", help="FMU files")
     v.set_defaults(func=cmd_validate)
+
+    c = sub.add_parser("convergence", help="mesh convergence of ||u||_L2 and ||sigma||_L2 "
+                                           "(paper fig:convergence), in-process")
+    _scenario_options(c)
+    c.add_argument("--levels", default="0-3", help="refinement levels, e.g. 0-3 or 0,1,2")
+    c.set_defaults(func=cmd_convergence)
     return p
 
 
@@ -104,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:
         if args.debug:
             raise
-        print(f"cosim: error: {exc}", file=sys.stderr)
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"cosim: error: {message}", file=sys.stderr)
         return 1
 
 

@@ -8,7 +8,6 @@ get or set in the stepping loop costs one FMI call and no Python list building.
 from __future__ import annotations
 
 import ctypes
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +27,11 @@ _libc.free.argtypes = [ctypes.c_void_p]
 class FmuCallError(RuntimeError):
     """An FMI call that returned a status worse than Warning; carries the FMU's log."""
 
-    def __init__(self, instance: str, call: str, status: str, messages: list[str]):
+    def __init__(self, instance: str, call: str, status: str, messages: list[str],
+                 refused: bool = False):
         reason = messages[-1] if messages else "no message from the FMU"
-        super().__init__(f"{instance}: {call} returned {status}: {reason}")
+        verdict = "refused" if refused else f"returned {status}"
+        super().__init__(f"{instance}: {call} {verdict}: {reason}")
         self.status, self.messages = status, messages
 
 
@@ -44,16 +45,19 @@ class RealGroup:
         self.vrs = (fmi2ValueReference * self.n)(*[instance.vr(n) for n in names])
         self.buffer = (fmi2Real * self.n)()
         self.array = np.ctypeslib.as_array(self.buffer)  # a view: no copy on get or set
+        self._get = instance.fast("fmi2GetReal")
+        self._set = instance.fast("fmi2SetReal")
 
     def get(self) -> np.ndarray:
-        self.instance.call("fmi2GetReal", self.instance.fmu.fmi2GetReal,
-                           self.instance.fmu.component, self.vrs, self.n, self.buffer)
+        """Read into ``array`` (the same array every time) and return it."""
+        self._get(self.vrs, self.n, self.buffer)
         return self.array
 
-    def set(self, values) -> None:
-        self.array[:] = values
-        self.instance.call("fmi2SetReal", self.instance.fmu.fmi2SetReal,
-                           self.instance.fmu.component, self.vrs, self.n, self.buffer)
+    def set(self, values=None) -> None:
+        """Write ``values``, or what is already in ``array`` when None."""
+        if values is not None:
+            self.array[:] = values
+        self._set(self.vrs, self.n, self.buffer)
 
 
 class FmuInstance:
@@ -70,20 +74,19 @@ class FmuInstance:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
-        try:  # formats printf-style messages in C, as fmpy does for its own logger
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(self._callbacks))
-        except Exception:
-            pass
+        # Not fmpy.logging.addLoggerProxy: it keeps the logger in one static variable, so
+        # with two instances every message reached the last one (seen here). Our FMUs pass
+        # the message as a printf format with no arguments ("%" escaped as "%%").
         self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.description.coSimulation.modelIdentifier,
                              instanceName=instance_name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.alive = True
+        self._do_step = None
 
     def _log(self, env, instance, status, category, message):
-        self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] "
-                             f"{message.decode('utf-8', 'replace')}")
+        text = message.decode("utf-8", "replace").replace("%%", "%")
+        self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {text}")
 
     def vr(self, name: str) -> int:
         try:
@@ -101,9 +104,28 @@ class FmuInstance:
             raise FmuCallError(self.name, what, status, self.messages[before:]) from None
         # Our FMUs answer a refused call with fmi2OK and an error in the log (see
         # fmi_facade.slave): a call that logged an error has failed.
+        self._check(what, 0, before)
+
+    def fast(self, function: str):
+        """The raw ctypes fmi2 function bound to this instance, with the checks of
+        :meth:`call` but without fmpy's per-call wrapper: for the stepping loop."""
+        f = self.fmu._functions[function]
+        component, messages = self.fmu.component, self.messages
+
+        def call(*args):
+            before = len(messages)
+            status = f(component, *args)
+            if status > 1 or len(messages) != before:
+                self._check(function, status, before)
+        return call
+
+    def _check(self, what: str, status: int, before: int) -> None:
         errors = [m for m in self.messages[before:] if m.startswith(("[Error]", "[Fatal]"))]
-        if errors:
-            raise FmuCallError(self.name, what, "Error", errors)
+        if status > 1 or errors:
+            # an error logged under fmi2OK is our FMUs' refusal (fmi_facade.slave): Error
+            name = "Error" if status <= 1 else STATUS[status] if status < 6 else str(status)
+            raise FmuCallError(self.name, what, name, errors or self.messages[before:],
+                               refused=status <= 1)
 
     # convenience wrappers used by tests and set-up code (not in the stepping loop)
     def set(self, names_values: dict[str, float]) -> None:
@@ -135,7 +157,9 @@ class FmuInstance:
         self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
 
     def step(self, t: float, h: float) -> None:
-        self.call("fmi2DoStep", self.fmu.doStep, t, h)
+        if self._do_step is None:
+            self._do_step = self.fast("fmi2DoStep")
+        self._do_step(t, h, 1)  # noSetFMUStatePriorToCurrentPoint = fmi2True
 
     def get_state_bytes(self) -> bytes:
         out = []

@@ -1,72 +1,95 @@
-"""The uncontrolled history through the ReservoirPlant FMU: the plant alone under the
-historical extraction, spread equally over the wells, from 1963 to January 2023.
+"""The ``history`` scenario: the plant FMU alone under the historical extraction, spread
+equally over the wells, from the start of the data (the uncontrolled validation).
 
-Writes ``results.csv`` (time in s, then one column per output named ``plant.<name>``;
-the second header line gives the units) and ``summary.json``.
+Writes ``results.csv`` (time in s since the start, then ``plant.<output>``; the second
+header line gives the units), ``summary.json`` and the plots.
 """
 from __future__ import annotations
 
 import json
-import os
+import time
 from pathlib import Path
 
 import numpy as np
 
+from plant_fmu.build import build_plant_fmu
 from plant_fmu.history import load_production
 from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, history_steps
 
 from .fmu_instance import FmuInstance
+from .results import CsvWriter, Trace, atomic_write
+from .scenario import Scenario
 
 
-def run_history_fmu(fmu_path: Path, out_dir: Path, step: float, stop: float | None = None,
-                    progress=None) -> dict:
+class _Window:
+    """Events at the window ends and the first and last rows, from every step."""
+
+    def __init__(self, t0: float, time_col: int, events_col: int):
+        self.t0, self.c_t, self.c_e = t0, time_col, events_col
+        self.first = self.last = None
+        self.at = {}
+
+    def __call__(self, block: np.ndarray) -> None:
+        if self.first is None:
+            self.first = block[0].copy()
+        rows = block if self.last is None else np.vstack([self.last, block])
+        t = rows[:, self.c_t] + self.t0
+        for bound in WINDOW:
+            if t[0] <= bound <= t[-1]:
+                self.at[bound] = float(np.interp(bound, t, rows[:, self.c_e]))
+        self.last = block[-1].copy()
+
+    def events(self) -> float:
+        ends = [self.at.get(b) for b in WINDOW]
+        first, last = self.first[self.c_e], self.last[self.c_e]
+        return (last if ends[1] is None else ends[1]) - (first if ends[0] is None else ends[0])
+
+
+def run_history_fmu(scenario: Scenario, fmu_dir: Path, out_dir: Path, progress=None) -> dict:
     production = load_production()
-    t0 = production.start
-    stop = WINDOW[1] if stop is None else t0 + stop
-    with FmuInstance(fmu_path, "plant") as plant:
+    t0 = scenario.start
+    stop = t0 + scenario.n_steps * scenario.step
+    wall = time.perf_counter()
+    with FmuInstance(build_plant_fmu(fmu_dir), "plant") as plant:
         outputs = [v.name for v in plant.description.modelVariables if v.causality == "output"]
         units = [plant.variables[name].unit or "1" for name in outputs]
         n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
         q = plant.group([f"Q[{i + 1}]" for i in range(n_wells)])
         y = plant.group(outputs)
-        plant.setup(t0)
+        plant.setup(t0, stop)
+        plant.set(scenario.plant)
         plant.enter_initialization()
         plant.exit_initialization()
-        t, fluxes = history_steps(production, step, stop, n_wells)
-        n = len(t) - 1
-        rows = np.empty((n + 1, len(outputs) + 1))
-        rows[:, 0] = t
-        rows[0, 1:] = y.get()
-        for k, Q in enumerate(fluxes):
-            q.set(Q)
-            plant.step(t[k], t[k + 1] - t[k])
-            rows[k + 1, 1:] = y.get()
-            if progress and k % 500 == 0:
-                progress(k + 1, n)
-    events = rows[:, 1 + outputs.index("events")]
-    window = (max(WINDOW[0], t[0]), min(WINDOW[1], t[-1]))
+        t, fluxes = history_steps(production, scenario.step, stop, n_wells, start=t0)
+        names = ["time"] + [f"plant.{o}" for o in outputs]
+        writer = CsvWriter(out_dir / "results.csv", names, ["s"] + units)
+        window = _Window(t0, 0, names.index("plant.events"))
+        u_col = names.index("plant.u_mean")
+        trace = Trace(names, scenario.record_every, writer, [window])
+        try:
+            trace.row()[:] = np.concatenate([[0.0], y.get()])
+            n = len(t) - 1
+            for k, Q in enumerate(fluxes):
+                q.set(Q)
+                plant.step(t[k], t[k + 1] - t[k])
+                row = trace.row()
+                row[0] = t[k + 1] - t0
+                row[1:] = y.get()
+                if progress and (k + 1) % max(1, n // 200) == 0:
+                    progress(k + 1, n)
+            trace.flush(final=True)
+        except BaseException:
+            writer.close(complete=False)
+            raise
+        writer.close(complete=True)
     summary = {
-        "events_dec1991_jan2023": float(np.interp(window[1], t, events)
-                                        - np.interp(window[0], t, events)),
-        "events_observed": OBSERVED_EVENTS,
-        "u_mean_start_MPa": float(rows[0, 1 + outputs.index("u_mean")] / 1e6),
-        "u_mean_end_MPa": float(rows[-1, 1 + outputs.index("u_mean")] / 1e6),
-        "step_s": step, "steps": n,
+        "kind": "history", "scenario": scenario.name, "source": scenario.source,
+        "start_date": scenario.start_date.isoformat(), "start_time_s": t0,
+        "step_s": scenario.step, "steps": n, "record_every": scenario.record_every,
+        "events_dec1991_jan2023": window.events(), "events_observed": OBSERVED_EVENTS,
+        "u_mean_start_MPa": float(window.first[u_col] / 1e6),
+        "u_mean_end_MPa": float(window.last[u_col] / 1e6),
+        "wall_time_s": time.perf_counter() - wall,
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_write(out_dir / "results.csv", _csv(["time"] + [f"plant.{o}" for o in outputs],
-                                                ["s"] + units, rows))
-    _atomic_write(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
-
-
-def _csv(names, units, rows) -> str:
-    lines = [",".join(names), ",".join(units)]
-    lines += [",".join(repr(float(x)) for x in row) for row in rows]
-    return "\n".join(lines) + "\n"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    os.replace(partial, path)

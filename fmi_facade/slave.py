@@ -20,6 +20,7 @@ How errors reach the host through the pythonfmu 0.7 C++ wrapper:
 """
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from typing import Any
 
@@ -105,8 +106,9 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.values = np.array(self.TABLE.start_values(), dtype=float)
         self._types = [v.type for v in self.TABLE.rows]
-        self._causality = [v.causality for v in self.TABLE.rows]
-        self._variability = [v.variability for v in self.TABLE.rows]
+        # The stepping loop sets and gets the same few lists of references every step:
+        # they are validated once per (kind, references, phase) and cached as an index.
+        self._checked: dict[tuple, np.ndarray] = {}
         self.phase = "instantiated"
         self.time = 0.0
         self.error = ""
@@ -144,12 +146,31 @@ class TableSlave(Fmi2Slave):
             self._fail(f"{call} is not allowed in the {self.phase} state "
                        f"(FMI 2.0 allows it in: {', '.join(allowed)})")
 
-    def _check_vrs(self, vrs, kind: str) -> list[int]:
-        vrs = [int(v) for v in vrs]
-        for vr in vrs:
-            if not 0 <= vr < len(self._types) or self._types[vr] != kind:
-                self._fail(f"fmi2Get/Set{kind}: no {kind} variable has value reference {vr}")
-        return vrs
+    def _check_vrs(self, vrs, kind: str) -> np.ndarray:
+        key = (kind, tuple(vrs))
+        index = self._checked.get(key)
+        if index is None:
+            for vr in key[1]:
+                if not (isinstance(vr, int) and 0 <= vr < len(self._types)
+                        and self._types[vr] == kind):
+                    self._fail(f"fmi2Get/Set{kind}: no {kind} variable has value reference {vr}")
+            index = self._remember(key, np.array(key[1], dtype=np.intp))
+        return index
+
+    def _remember(self, key: tuple, index: np.ndarray) -> np.ndarray:
+        if len(self._checked) > 256:  # a host that never repeats a list: keep memory flat
+            self._checked.clear()
+        self._checked[key] = index
+        return index
+
+    def _settable(self, vr: int) -> bool:
+        v = self.TABLE.rows[vr]
+        if v.causality == "input":
+            return self.phase != "terminated"
+        if v.causality == "parameter":
+            return self.phase in ("instantiated", "initialization") or (
+                v.variability == "tunable" and self.phase == "step")
+        return False
 
     # ----- life cycle -------------------------------------------------------------------
     @_entry(_none)
@@ -187,7 +208,7 @@ class TableSlave(Fmi2Slave):
             self.log(_escape(f"fmi2DoStep is not allowed in the {self.phase} state{reason}"),
                      Fmi2Status.error)
             return False
-        if not (np.isfinite(step_size) and step_size > 0):
+        if not (math.isfinite(step_size) and step_size > 0):
             return self._refuse(f"fmi2DoStep: communication step size {step_size} must be "
                                 f"positive and finite")
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
@@ -219,21 +240,17 @@ class TableSlave(Fmi2Slave):
         return self.values[vrs]
 
     def _set(self, vrs, values, kind: str):
-        vrs = self._check_vrs(vrs, kind)
-        for vr in vrs:
-            causality, variability = self._causality[vr], self._variability[vr]
-            name = self.TABLE.rows[vr].name
-            if causality == "input":
-                ok = self.phase != "terminated"
-            elif causality == "parameter":
-                ok = self.phase in ("instantiated", "initialization") or (
-                    variability == "tunable" and self.phase == "step")
-            else:
-                ok = False
-            if not ok:
-                self._fail(f"fmi2Set{kind}: variable {name} ({causality}, {variability}) "
-                           f"cannot be set in the {self.phase} state")
-        self.values[vrs] = values
+        key = ("set", self.phase, kind, tuple(vrs))
+        index = self._checked.get(key)
+        if index is None:
+            index = self._check_vrs(vrs, kind)
+            for vr in index.tolist():
+                if not self._settable(vr):
+                    v = self.TABLE.rows[vr]
+                    self._fail(f"fmi2Set{kind}: variable {v.name} ({v.causality}, "
+                               f"{v.variability}) cannot be set in the {self.phase} state")
+            self._remember(key, index)
+        self.values[index] = values
 
     @_entry(_nan_per_vr)
     def get_real(self, vrs):

@@ -103,9 +103,8 @@ class ReservoirPlant(TableSlave):
 
     def advance(self, t: float, h: float) -> str | None:
         Q = self.values[self._q_vrs]
-        bad = np.flatnonzero(~np.isfinite(Q))
-        if bad.size:
-            i = bad[0]
+        if not np.isfinite(Q).all():
+            i = np.flatnonzero(~np.isfinite(Q))[0]
             return f"input Q[{i + 1}] = {Q[i]} is not finite"
         if not self.model.step(Q, h):
             return (f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these inputs "

@@ -27,9 +27,10 @@ DEFAULT_PRODUCTION = Path(__file__).parent / "data" / "groningen_production.csv"
 RESERVOIR_M3_PER_SURFACE_M3 = 1.17e-3
 
 
-def year_to_seconds(year: float) -> float:
-    """Seconds since the epoch for a decimal year (1991.917 is 1 December 1991)."""
-    return (float(year) - EPOCH_YEAR) * SECONDS_PER_YEAR
+def year_to_seconds(year):
+    """Seconds since the epoch for a decimal year (1991.917 is 1 December 1991); scalars
+    or arrays."""
+    return (np.asarray(year, float) - EPOCH_YEAR) * SECONDS_PER_YEAR
 
 
 def date_to_seconds(year: int, month: int = 1) -> float:
@@ -63,18 +64,18 @@ class ProductionHistory:
         rate = np.where(inside, self.bcm_per_year[np.clip(k, 0, len(self.years) - 1)], 0.0)
         return rate * 1e9 / SECONDS_PER_YEAR
 
-    def mean_reservoir_rate(self, t0: float, t1: float,
-                            factor: float = RESERVOIR_M3_PER_SURFACE_M3) -> float:
-        """Average total extraction over [t0, t1] [m^3/s]: exact volume, whatever the step."""
+    def mean_reservoir_rate(self, t0, t1, factor: float = RESERVOIR_M3_PER_SURFACE_M3):
+        """Average total extraction over [t0, t1] [m^3/s]: exact volume, whatever the step.
+        Scalars or arrays of interval ends."""
         return factor * (self.cumulative_surface_volume(t1)
-                         - self.cumulative_surface_volume(t0)) / (t1 - t0)
+                         - self.cumulative_surface_volume(t0)) / (np.asarray(t1) - t0)
 
-    def cumulative_surface_volume(self, t: float) -> float:
+    def cumulative_surface_volume(self, t):
         """int_start^t f dt [surface m^3], exact for the piecewise-constant rate."""
-        edges = np.array([year_to_seconds(y) for y in self.years] + [self.end])
+        edges = year_to_seconds(np.append(self.years, self.years[-1] + 1))
         rates = self.bcm_per_year * 1e9 / SECONDS_PER_YEAR
-        overlap = np.clip(t - edges[:-1], 0.0, np.diff(edges))
-        return float(rates @ overlap)
+        overlap = np.clip(np.asarray(t, float)[..., None] - edges[:-1], 0.0, np.diff(edges))
+        return overlap @ rates
 
 
 def load_production(path: str | Path = DEFAULT_PRODUCTION) -> ProductionHistory:

@@ -29,13 +29,16 @@ class HistoryRun:
 
 
 def history_steps(production: ProductionHistory, step: float, stop: float, n_wells: int,
-                  factor: float = RESERVOIR_M3_PER_SURFACE_M3):
-    """The grid t_k = t_0 + k H up to ``stop`` and, per step, the well fluxes that extract
-    exactly the produced volume of [t_k, t_k+1], spread equally over the wells."""
-    n = int(np.ceil((stop - production.start) / step - 1e-9))
-    t = production.start + step * np.arange(n + 1)
-    fluxes = (uniform_well_fluxes(production.mean_reservoir_rate(t[k], t[k + 1], factor), n_wells)
-              for k in range(n))
+                  factor: float = RESERVOIR_M3_PER_SURFACE_M3, start: float | None = None):
+    """The grid t_k = start + k H (start defaults to the start of the data), its last step
+    shortened so that it ends exactly at ``stop``, and, per step, the well fluxes that
+    extract exactly the produced volume of [t_k, t_k+1], spread equally over the wells."""
+    start = production.start if start is None else float(start)
+    n = max(1, int(np.ceil((stop - start) / step - 1e-9)))
+    t = start + step * np.arange(n + 1)
+    t[-1] = stop
+    rates = production.mean_reservoir_rate(t[:-1], t[1:], factor)
+    fluxes = (uniform_well_fluxes(rate, n_wells) for rate in rates)
     return t, fluxes
 
 

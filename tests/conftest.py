@@ -49,3 +49,18 @@ def rectangle_geometry(tmp_path):
         path.write_text(RECTANGLE_TOML.format(edge=edge))
         return load_geometry(path)
     return make
+
+
+@pytest.fixture(scope="session")
+def controller_fmu_path(fmu_dir):
+    from controller_fmu.build import build_controller_fmu
+    return build_controller_fmu(fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def short_scenario():
+    """Scenario 1 over one year from a coarse (30-day) spin-up: fast, still the full loop."""
+    from cosim.scenario import load_scenario
+    from dataclasses import replace
+    s = load_scenario("scenario-1").with_options(duration=365 * 86400.0)
+    return replace(s, spin_up_step=30 * 86400.0, transient=90 * 86400.0)

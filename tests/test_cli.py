@@ -7,38 +7,69 @@ import sys
 
 import pytest
 
+SUBCOMMANDS = ["build", "run", "plot", "list", "validate", "convergence"]
+
 
 def cosim(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 
-def test_history_writes_results_matching_the_pure_model(tmp_path):
-    from plant_fmu.model import ReservoirModel
-    from plant_fmu.uncontrolled import run_history
-    r = cosim("history", "--stop", "3y", "--step", "10d", "--quiet",
-              "--out", str(tmp_path / "h"), "--fmus", str(tmp_path / "fmus"))
+def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir):
+    out = tmp_path / "r"
+    r = cosim("run", "--stop", "60d", "--quiet", "--out", str(out), "--fmus", str(fmu_dir))
     assert r.returncode == 0, r.stderr
-    rows = (tmp_path / "h" / "results.csv").read_text().splitlines()
-    assert rows[0].startswith("time,plant.y_u[1]") and rows[1].startswith("s,Pa")
-    last = [float(x) for x in rows[-1].split(",")]
-    pure = run_history(ReservoirModel(), step=864000.0, stop=last[0])
-    assert last[1:] == pytest.approx(list(pure.outputs[-1]), rel=1e-12)
-    summary = json.loads((tmp_path / "h" / "summary.json").read_text())
-    assert summary["steps"] == len(rows) - 3
+    assert "scenario-1: 60 steps of 86400 s (gauss-seidel)" in r.stdout
+    lines = (out / "results.csv").read_text().splitlines()
+    names, units = lines[0].split(","), lines[1].split(",")
+    assert names[:3] == ["time", "plant.y_u[1]", "plant.y_u[2]"] and units[:2] == ["s", "Pa"]
+    assert "controller.Q[29]" in names and "controller.D[1]" in names
+    assert units[names.index("controller.Q[1]")] == "m3/s"
+    assert len(lines) == 2 + 61
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "scenario-1" and summary["steps"] == 60
+    for png in ("outputs", "wells", "error_norm", "events"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+    (out / "events.png").unlink()
+    r = cosim("plot", str(out))
+    assert r.returncode == 0 and (out / "events.png").exists()
+
+
+def test_run_history_and_list(tmp_path, fmu_dir):
+    r = cosim("run", "history", "--stop", "2y", "--step", "10d", "--quiet", "--no-plots",
+              "--out", str(tmp_path / "h"), "--fmus", str(fmu_dir))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "h" / "summary.json").read_text())["kind"] == "history"
+    r = cosim("list")
+    assert r.returncode == 0
+    assert [line.split()[0] for line in r.stdout.splitlines()] == \
+        ["history", "scenario-1", "scenario-2"]
 
 
 @pytest.mark.parametrize("args,message", [
-    (["history", "--step", "1 fortnight"], "invalid duration '1 fortnight'"),
+    (["run", "--step", "1 fortnight"], "invalid duration '1 fortnight'"),
+    (["run", "nosuch"], "nosuch: no such scenario file or built-in scenario"),
+    (["run", "--set", "plant.refinment=2"], "plant.refinment: not a parameter of the plant FMU"),
+    (["run", "--set", "controller.beta0=2e-9"], "eq:constants requires beta0 < 2 beta"),
+    (["run", "--set", "plant=3"], "expected plant.NAME=VALUE"),
+    (["run", "bad.toml"], "bad.toml: not valid TOML"),
+    (["plot", "nowhere"], "summary.json: cannot read a run summary"),
     (["validate", "missing.fmu"], "missing.fmu: no such FMU"),
 ])
 def test_errors_are_one_readable_line(tmp_path, args, message):
+    (tmp_path / "bad.toml").write_text("name = [unclosed\n")
     r = cosim(*args, cwd=tmp_path)
     assert r.returncode != 0
-    assert r.stderr.strip().count("\n") == 0 and message in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and message in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
 
 
-def test_validate_exit_code_counts_problems(plant_fmu_path):
-    r = cosim("validate", str(plant_fmu_path))
-    assert r.returncode == 0 and "no problems" in r.stdout
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_help_everywhere(command):
+    r = cosim(command, "--help")
+    assert r.returncode == 0 and "usage: cosim" in r.stdout
+
+
+def test_validate_exit_code_counts_problems(plant_fmu_path, controller_fmu_path):
+    r = cosim("validate", str(plant_fmu_path), str(controller_fmu_path))
+    assert r.returncode == 0 and r.stdout.count("no problems") == 2

@@ -1,0 +1,156 @@
+"""The plant-controller loop of a scenario, independent of how it is stepped: parameters
+of both FMUs, the wiring, the communication grid and the external signals.
+
+The FMU master (:mod:`cosim.run`) and the in-process loop (:mod:`cosim.inprocess`) both
+start from :func:`prepare`, so they run the same law on the same samples.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from controller_fmu.configure import build_law, default_parameters
+from controller_fmu.nominal import nominal_B0, output_regions
+from controller_fmu.table import N_R_MAX
+from controller_fmu.weights import optimise_weights
+from plant_fmu.history import ProductionHistory, load_production
+from plant_fmu.parameters import PlantParameters
+
+from . import signals
+from .connections import Connection
+from .scenario import Scenario, ScenarioError
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    scenario: Scenario
+    plant_params: PlantParameters
+    #: plant FMU parameters set by the master (the scenario's overrides)
+    plant_overrides: dict
+    #: controller FMU parameters set by the master (demand rows, W, the scenario's overrides)
+    controller_overrides: dict
+    #: every controller parameter: defaults updated with the overrides
+    controller_params: dict
+    W: np.ndarray  # (n_r, n)
+    production: ProductionHistory
+    t0: float  # s on the FMUs' clock
+    step: float
+    n_steps: int
+
+    @property
+    def n_r(self) -> int:
+        return self.W.shape[0]
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.n_steps * self.step
+
+    @property
+    def t_rel(self) -> np.ndarray:
+        return self.step * np.arange(self.n_steps + 1)
+
+
+def prepare(scenario: Scenario) -> LoopSetup:
+    regions = output_regions()
+    known = [f.name for f in fields(PlantParameters)]
+    unknown = sorted(set(scenario.plant) - set(known))
+    if unknown:
+        raise ScenarioError(f"{scenario.source}: plant.{unknown[0]}: not a parameter of the "
+                            f"plant FMU (known: {', '.join(known)})")
+    try:
+        plant_params = PlantParameters(**_plant_kwargs(scenario.plant))
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{scenario.source}: plant: {exc}") from None
+    params = default_parameters()
+    unknown = sorted(set(scenario.controller) - set(params))
+    if unknown:
+        raise ScenarioError(f"{scenario.source}: controller.{unknown[0]}: not a parameter of "
+                            f"the controller FMU")
+    params.update(scenario.controller)
+    W = weights(scenario, params, regions)
+    overrides = {"n_demand": float(len(scenario.demand))}
+    overrides.update({f"W[{r + 1},{j + 1}]": float(W[r, j])
+                      for r in range(W.shape[0]) for j in range(W.shape[1])})
+    overrides.update(scenario.controller)
+    params.update(overrides)
+    try:
+        build_law(params, regions)  # fail here with the reason, before any FMU is loaded
+    except ValueError as exc:
+        raise ScenarioError(f"{scenario.source}: the controller cannot be built: {exc}") \
+            from None
+    return LoopSetup(scenario, plant_params, dict(scenario.plant), overrides, params, W,
+                     load_production(), scenario.start, scenario.step, scenario.n_steps)
+
+
+def _plant_kwargs(overrides: dict) -> dict:
+    kwargs = dict(overrides)
+    if "refinement" in kwargs and float(kwargs["refinement"]).is_integer():
+        kwargs["refinement"] = int(kwargs["refinement"])
+    return kwargs
+
+
+def weights(scenario: Scenario, params: dict, regions) -> np.ndarray:
+    """W (n_r, n): the scenario's rows, ones or optimised on each row's wells."""
+    n = regions.n
+    pattern = np.zeros((len(scenario.demand), n))
+    for r, row in enumerate(scenario.demand):
+        bad = [j + 1 for j in row.wells if not 0 <= j < n]
+        if bad:
+            raise ScenarioError(f"{scenario.source}: demand[{r + 1}].wells: well {bad[0]} does "
+                                f"not exist (the geometry has {n})")
+        pattern[r, list(row.wells) or slice(None)] = 1.0
+    if scenario.weights == "given":
+        W = np.array(scenario.weight_values, float)
+        if W.shape != pattern.shape:
+            raise ScenarioError(f"{scenario.source}: weights.values: expected {pattern.shape[0]}"
+                                f" rows of {n} numbers, got shape {W.shape}")
+        return W
+    if scenario.weights == "ones" or not len(pattern):
+        return pattern
+    incidence = np.array([[params[f"B0_incidence[{i + 1},{j + 1}]"] for j in range(n)]
+                          for i in range(regions.m)])
+    B0 = nominal_B0(regions, params["beta0"], params["thickness"], incidence)
+    return optimise_weights(B0, pattern).W
+
+
+# ----- wiring --------------------------------------------------------------------------------
+
+def connections(m_u: int, n_wells: int) -> list[Connection]:
+    """Plant outputs to the controller's measurements, the controller's Q to the plant."""
+    c = [Connection(f"plant.y_u[{i + 1}]", f"controller.y_u[{i + 1}]") for i in range(m_u)]
+    c.append(Connection("plant.y_R[1]", "controller.y_R[1]"))
+    c += [Connection(f"controller.Q[{j + 1}]", f"plant.Q[{j + 1}]") for j in range(n_wells)]
+    return c
+
+
+def external_inputs(m_u: int) -> list[str]:
+    """The controller inputs fed by the scenario, in the order of :func:`external_samples`."""
+    return [f"controller.r_u[{i + 1}]" for i in range(m_u)] + ["controller.r_R[1]"] \
+        + [f"controller.D[{r + 1}]" for r in range(N_R_MAX)]
+
+
+def start_conditions(setup: LoopSetup, y_u0: np.ndarray, u_mean0: float) -> signals.StartConditions:
+    p = setup.plant_params
+    area = float(output_regions().area.sum())
+    return signals.StartConditions(np.asarray(y_u0, float), float(u_mean0),
+                                   p.compressibility * p.thickness * area, p.background_rate)
+
+
+def external_samples(setup: LoopSetup, start: signals.StartConditions) -> np.ndarray:
+    """(n_steps + 1, m_u + 1 + N_R_MAX): r_u, r_R and D (unused rows 0) at every t_k."""
+    s, t_rel = setup.scenario, setup.t_rel
+    D = signals.demand(s.demand, setup.production, setup.t0 + t_rel, setup.step)
+    # The demand volume over the reference's duration, on the same grid of steps:
+    T = s.pressure.duration
+    grid = setup.t0 + setup.step * np.arange(int(np.ceil(T / setup.step - 1e-9)))
+    volume = float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) \
+        * setup.step if s.demand else 0.0
+    r_u = signals.pressure_references(s.pressure, t_rel, start, volume)
+    r_R = signals.seismicity_reference(s.seismicity, t_rel, start)
+    out = np.zeros((t_rel.size, start.y_u.size + 1 + N_R_MAX))
+    m_u = start.y_u.size
+    out[:, :m_u] = r_u
+    out[:, m_u] = r_R
+    out[:, m_u + 1: m_u + 1 + D.shape[1]] = D
+    return out

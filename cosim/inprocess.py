@@ -1,0 +1,65 @@
+"""The closed loop in plain Python: the same pure classes the FMUs wrap
+(:class:`plant_fmu.model.ReservoirModel`, :class:`controller_fmu.law.SampledSuperTwisting`),
+on the same samples and in the same order as the FMU master, with no FMI in between.
+
+It is the reference the co-simulation is tested against (equal to 1e-10), the baseline of
+the speed benchmark, and the engine of ``cosim convergence``, which needs the nodal
+fields the FMUs do not expose. Its rows have the master's columns
+(:meth:`cosim.master.Master.columns`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from controller_fmu.configure import build_law
+from controller_fmu.law import SampledSuperTwisting, tracking_errors
+from controller_fmu.table import N_R_MAX
+from plant_fmu.model import ReservoirModel
+
+from .closed_loop import LoopSetup
+from .results import Trace
+from .spinup import SpinUp
+
+
+def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, trace: Trace,
+                  on_step=None, on_model=None) -> None:
+    """``on_step(k, model, controller)`` is called at every t_k, k = 0..n_steps;
+    ``on_model(model)`` once, with the plant model."""
+    model = ReservoirModel(setup.plant_params)
+    if on_model:
+        on_model(model)
+    if spin.state is not None:
+        model.state = spin.state
+    controller = SampledSuperTwisting(build_law(setup.controller_params))
+    p = setup.controller_params
+    gamma10, R0star = p["gamma10"], p["R0star"]
+    law = controller.law
+    m_u = model.geometry.n_pressure_regions
+    n_r, H = law.n_r, setup.step
+    d0 = m_u + 1  # first demand column of ``external``
+
+    def command(y, ext, first=False):
+        sigma = tracking_errors(y[:m_u], y[m_u], ext[:m_u], ext[m_u], gamma10, R0star)
+        D = ext[d0: d0 + n_r]
+        return controller.start(sigma, D) if first else controller.step(H, sigma, D)
+
+    def record(k, y, out):
+        residual = np.zeros(N_R_MAX)
+        residual[:n_r] = law.W @ out.Q - controller.demand
+        trace.row()[:] = np.concatenate([[k * H], y, out.Q, controller.sigma, controller.nu,
+                                         residual, external[k]])
+        if on_step:
+            on_step(k, model, controller)
+
+    y = model.outputs()
+    out = command(y, external[0], first=True)
+    record(0, y, out)
+    jacobi = setup.scenario.ordering == "jacobi"
+    for k in range(setup.n_steps):
+        if jacobi:
+            nxt = command(y, external[k + 1])
+        if not model.step(out.Q, H):
+            raise FloatingPointError(f"the plant gives non-finite values at step {k + 1}")
+        y = model.outputs()
+        out = nxt if jacobi else command(y, external[k + 1])
+        record(k + 1, y, out)

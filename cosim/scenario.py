@@ -1,0 +1,363 @@
+"""Scenarios: user-editable TOML files that say what to run, read into a checked
+:class:`Scenario`.
+
+Built-in scenarios live in ``cosim/scenarios`` (``cosim list``). A scenario is named by
+its built-in name or by the path of a TOML file. Every mistake is a
+:class:`ScenarioError` naming the file and the field, e.g.
+``my.toml: demand[2].wells: well 31 does not exist (the geometry has 29)``.
+
+Times: ``start`` is a TOML date on the production data's calendar (decimal years of
+365.25 days, 1 January 1963 = 0 s; a month is 1/12 year). Durations are strings such
+as ``"1d"``, ``"6h"`` or ``"31y"`` (:mod:`cosim.durations`). FMU parameter overrides in
+``[plant]`` and ``[controller]`` use the FMU's variable names and units (SI).
+"""
+from __future__ import annotations
+
+import datetime as dt
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from plant_fmu.history import date_to_seconds
+
+from .durations import parse_duration
+
+BUILTIN_DIR = Path(__file__).parent / "scenarios"
+DEFAULT_SCENARIO = "scenario-1"
+ORDERINGS = ("gauss-seidel", "jacobi")
+TARGETS = ("mass-balance", "initial-mean")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class DemandRow:
+    """One row r of W Q = D: D_r(t) = scale * signal(t), met by the wells of ``wells``."""
+
+    signal: str  # "history" | "constant" | "series"
+    scale: float = 1.0
+    wells: tuple[int, ...] = ()  # 0-based; empty = all wells
+    value: float = 0.0  # m^3/s, for "constant"
+    times: tuple[float, ...] = ()  # s since start, for "series"
+    values: tuple[float, ...] = ()  # m^3/s, for "series"
+
+
+@dataclass(frozen=True)
+class PressureReference:
+    profile: str = "sigmoid"  # "sigmoid" | "constant" | "series"
+    duration: float = 15 * 365.25 * 86400.0
+    target: str | float = "mass-balance"  # a TARGETS entry or a pressure [Pa]
+    steepness: float = 10.0
+    value: float = 0.0  # Pa, for "constant"
+    times: tuple[float, ...] = ()
+    values: tuple[tuple[float, ...], ...] = ()  # (len(times), m_u) Pa, for "series"
+
+
+@dataclass(frozen=True)
+class SeismicityReference:
+    profile: str = "constant"  # "constant" | "series"
+    value: str | float = "background"  # "background" (the plant's R*) or events/s
+    times: tuple[float, ...] = ()
+    values: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    source: str  # file it was read from
+    kind: str  # "closed-loop" | "history"
+    start_date: dt.date
+    duration: float  # s
+    step: float  # s
+    ordering: str = "gauss-seidel"
+    record_every: int = 1
+    transient: float = 365.25 * 86400.0
+    spin_up: bool = True
+    spin_up_step: float = 86400.0
+    plant: dict = field(default_factory=dict)
+    controller: dict = field(default_factory=dict)
+    demand: tuple[DemandRow, ...] = ()
+    weights: str = "optimised"  # "optimised" | "ones" | "given"
+    weight_values: tuple[tuple[float, ...], ...] = ()
+    pressure: PressureReference = PressureReference()
+    seismicity: SeismicityReference = SeismicityReference()
+
+    @property
+    def start(self) -> float:
+        """Start time on the FMUs' clock [s since 1 January 1963]."""
+        d = self.start_date
+        return date_to_seconds(d.year, d.month) + (d.day - 1) * 86400.0
+
+    @property
+    def n_steps(self) -> int:
+        """Steps of exactly H that cover the duration: t_n = t0 + n H >= t0 + duration."""
+        return max(1, math.ceil(self.duration / self.step - 1e-9))
+
+    def with_options(self, step: float | None = None, duration: float | None = None,
+                     ordering: str | None = None, record_every: int | None = None,
+                     overrides: dict[str, dict] | None = None) -> "Scenario":
+        """The command line's overrides, checked like the file's fields."""
+        changes = {k: v for k, v in (("step", step), ("duration", duration),
+                                     ("ordering", ordering), ("record_every", record_every))
+                   if v is not None}
+        for section, values in (overrides or {}).items():
+            changes[section] = {**getattr(self, section), **values}
+        new = replace(self, **changes)
+        _check_run_fields(new, "command line")
+        return new
+
+
+# ----- reading ----------------------------------------------------------------------------
+
+def builtin_scenarios() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(BUILTIN_DIR.glob("*.toml"))}
+
+
+def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
+    name = str(name_or_path or DEFAULT_SCENARIO)
+    builtins = builtin_scenarios()
+    path = builtins.get(name, Path(name))
+    if not path.is_file():
+        raise ScenarioError(f"{name}: no such scenario file or built-in scenario (built-in: "
+                            f"{', '.join(builtins)})")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    return _Reader(path, data).scenario()
+
+
+class _Reader:
+    def __init__(self, path: Path, data: dict):
+        self.path, self.data = path, data
+
+    def error(self, where: str, message: str) -> ScenarioError:
+        return ScenarioError(f"{self.path}: {where}: {message}")
+
+    def get(self, table: dict, key: str, where: str, kind, default=..., choices=None):
+        if key not in table:
+            if default is ...:
+                raise self.error(where, "missing")
+            return default
+        value = table[key]
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(value, bool) and bool not in kinds or not isinstance(value, kinds):
+            names = " or ".join(k.__name__ for k in kinds)
+            raise self.error(where, f"expected {names}, got {value!r}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise self.error(where, f"must be finite, got {value!r}")
+        if choices and value not in choices:
+            raise self.error(where, f"expected one of {', '.join(map(str, choices))}, "
+                                    f"got {value!r}")
+        return value
+
+    def duration(self, table: dict, key: str, where: str, default=...):
+        text = self.get(table, key, where, str, default)
+        if text is None or isinstance(text, float):
+            return text
+        try:
+            return parse_duration(text)
+        except ValueError as exc:
+            raise self.error(where, str(exc)) from None
+
+    def table(self, key: str, known: tuple[str, ...] | None = None) -> dict:
+        value = self.data.get(key, {})
+        if not isinstance(value, dict):
+            raise self.error(key, f"expected a table, got {value!r}")
+        if known is not None:
+            self.only(value, key, known)
+        return value
+
+    def only(self, table: dict, where: str, known) -> None:
+        for key in table:
+            if key not in known:
+                raise self.error(f"{where}.{key}" if where else key,
+                                 f"unknown field (known: {', '.join(sorted(known))})")
+
+    def parameters(self, key: str) -> dict:
+        values = self.table(key)
+        for name, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise self.error(f"{key}.{name}", f"expected a finite number, got {value!r}")
+        return {name: float(value) for name, value in values.items()}
+
+    def scenario(self) -> Scenario:
+        d = self.data
+        known = {"name", "description", "kind", "start", "duration", "step", "ordering",
+                 "record_every", "transient", "spin_up", "plant", "controller", "demand",
+                 "weights", "references"}
+        self.only(d, "", known)
+        kind = self.get(d, "kind", "kind", str, "closed-loop", ("closed-loop", "history"))
+        start = self.get(d, "start", "start", dt.date)
+        if isinstance(start, dt.datetime):
+            start = start.date()
+        common = dict(
+            name=self.get(d, "name", "name", str, self.path.stem),
+            description=self.get(d, "description", "description", str, ""),
+            source=str(self.path), kind=kind, start_date=start,
+            duration=self.duration(d, "duration", "duration"),
+            step=self.duration(d, "step", "step", "1d"),
+            record_every=self.get(d, "record_every", "record_every", int, 1),
+            plant=self.parameters("plant"),
+        )
+        if kind == "history":
+            s = Scenario(**common, spin_up=False)
+        else:
+            spin = self.table("spin_up", ("enabled", "step"))
+            refs = self.table("references", ("pressure", "seismicity"))
+            s = Scenario(
+                **common,
+                ordering=self.get(d, "ordering", "ordering", str, "gauss-seidel", ORDERINGS),
+                transient=self.duration(d, "transient", "transient", "1y"),
+                spin_up=self.get(spin, "enabled", "spin_up.enabled", bool, True),
+                spin_up_step=self.duration(spin, "step", "spin_up.step", "1d"),
+                controller=self.parameters("controller"),
+                demand=self.demand_rows(),
+                **self.weights(),
+                pressure=self.pressure(refs.get("pressure", {})),
+                seismicity=self.seismicity(refs.get("seismicity", {})),
+            )
+        _check_run_fields(s, str(self.path))
+        return s
+
+    def demand_rows(self) -> tuple[DemandRow, ...]:
+        rows = self.data.get("demand", [])
+        if not isinstance(rows, list):
+            raise self.error("demand", "expected an array of tables ([[demand]])")
+        out = []
+        for i, row in enumerate(rows, start=1):
+            where = f"demand[{i}]"
+            if not isinstance(row, dict):
+                raise self.error(where, "expected a table")
+            self.only(row, where, ("signal", "scale", "wells", "value", "times", "values"))
+            signal = self.get(row, "signal", f"{where}.signal", str,
+                              choices=("history", "constant", "series"))
+            times, values = self.series(row, where, scalar=True) if signal == "series" \
+                else ((), ())
+            out.append(DemandRow(
+                signal=signal, scale=self.get(row, "scale", f"{where}.scale", float, 1.0),
+                wells=self.wells(row.get("wells", "all"), f"{where}.wells"),
+                value=self.get(row, "value", f"{where}.value", float, 0.0),
+                times=times, values=values))
+        return tuple(out)
+
+    def wells(self, spec, where: str) -> tuple[int, ...]:
+        if spec == "all":
+            return ()
+        if isinstance(spec, str):
+            try:
+                first, last = (int(x) for x in spec.split("-"))
+            except ValueError:
+                raise self.error(where, f"expected \"all\", \"first-last\" or a list of well "
+                                        f"numbers, got {spec!r}") from None
+            spec = list(range(first, last + 1))
+        if not isinstance(spec, list) or not spec or not all(
+                isinstance(j, int) and not isinstance(j, bool) for j in spec):
+            raise self.error(where, f"expected \"all\", \"first-last\" or a list of well "
+                                    f"numbers, got {spec!r}")
+        if len(set(spec)) != len(spec):
+            raise self.error(where, "a well is listed twice")
+        return tuple(j - 1 for j in spec)
+
+    def weights(self) -> dict:
+        w = self.table("weights", ("method", "values"))
+        method = self.get(w, "method", "weights.method", str, "optimised",
+                          ("optimised", "ones", "given"))
+        values = ()
+        if method == "given":
+            raw = self.get(w, "values", "weights.values", list)
+            try:
+                values = tuple(tuple(float(x) for x in row) for row in raw)
+            except (TypeError, ValueError):
+                raise self.error("weights.values", "expected one list of numbers per demand "
+                                                   "row") from None
+        return {"weights": method, "weight_values": values}
+
+    def series(self, table: dict, where: str, scalar: bool):
+        times = self.get(table, "times", f"{where}.times", list)
+        values = self.get(table, "values", f"{where}.values", list)
+        try:
+            t = tuple(parse_duration(x) if isinstance(x, str) else float(x) for x in times)
+            v = tuple(float(x) for x in values) if scalar else \
+                tuple(tuple(float(y) for y in x) for x in values)
+        except (TypeError, ValueError) as exc:
+            raise self.error(where, f"times and values must be numbers or durations ({exc})") \
+                from None
+        if not all(math.isfinite(x) for x in t + tuple(_flat(v))):
+            raise self.error(where, "times and values must be finite")
+        if len(t) != len(v) or not t:
+            raise self.error(where, f"times and values must have the same non-zero length, "
+                                    f"got {len(t)} and {len(v)}")
+        if any(b <= a for a, b in zip(t, t[1:])):
+            raise self.error(f"{where}.times", "must increase strictly")
+        return t, v
+
+    def pressure(self, table: dict) -> PressureReference:
+        where = "references.pressure"
+        if not isinstance(table, dict):
+            raise self.error(where, "expected a table")
+        self.only(table, where, ("profile", "duration", "target", "steepness", "value",
+                                 "times", "values"))
+        profile = self.get(table, "profile", f"{where}.profile", str, "sigmoid",
+                           ("sigmoid", "constant", "series"))
+        target = self.get(table, "target", f"{where}.target", (str, float), "mass-balance")
+        if isinstance(target, str) and target not in TARGETS:
+            raise self.error(f"{where}.target", f"expected one of {', '.join(TARGETS)} or a "
+                                                f"pressure in Pa, got {target!r}")
+        times, values = self.series(table, where, scalar=False) if profile == "series" \
+            else ((), ())
+        return PressureReference(
+            profile=profile, duration=self.duration(table, "duration", f"{where}.duration",
+                                                    "15y"),
+            target=target, steepness=self.get(table, "steepness", f"{where}.steepness",
+                                              float, 10.0),
+            value=self.get(table, "value", f"{where}.value", float, 0.0),
+            times=times, values=values)
+
+    def seismicity(self, table: dict) -> SeismicityReference:
+        where = "references.seismicity"
+        if not isinstance(table, dict):
+            raise self.error(where, "expected a table")
+        self.only(table, where, ("profile", "value", "times", "values"))
+        profile = self.get(table, "profile", f"{where}.profile", str, "constant",
+                           ("constant", "series"))
+        value = self.get(table, "value", f"{where}.value", (str, float), "background")
+        if isinstance(value, str) and value != "background":
+            raise self.error(f"{where}.value", f"expected \"background\" or a rate in "
+                                               f"events/s, got {value!r}")
+        times, values = self.series(table, where, scalar=True) if profile == "series" \
+            else ((), ())
+        return SeismicityReference(profile=profile, value=value, times=times, values=values)
+
+
+def _flat(values):
+    for v in values:
+        yield from (_flat(v) if isinstance(v, tuple) else (v,))
+
+
+def _check_run_fields(s: Scenario, where: str) -> None:
+    def fail(name, message):
+        raise ScenarioError(f"{where}: {name}: {message}")
+    if s.ordering not in ORDERINGS:
+        fail("ordering", f"expected one of {', '.join(ORDERINGS)}, got {s.ordering!r}")
+    if not (isinstance(s.record_every, int) and s.record_every >= 1):
+        fail("record_every", f"must be a positive integer, got {s.record_every!r}")
+    if s.step > s.duration:
+        fail("step", f"the step ({s.step:g} s) is longer than the duration ({s.duration:g} s)")
+    if s.kind == "closed-loop":
+        if len(s.demand) > 2:
+            fail("demand", f"at most 2 demand rows are supported, got {len(s.demand)}")
+        if s.weights == "given" and len(s.weight_values) != len(s.demand):
+            fail("weights.values", f"expected {len(s.demand)} rows (one per demand row), "
+                                   f"got {len(s.weight_values)}")
+        if not s.transient >= 0:
+            fail("transient", "must not be negative")

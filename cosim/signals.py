@@ -1,0 +1,105 @@
+"""The scenario's external signals on the communication grid: demand D(t), pressure
+references r_u(t) and seismicity reference r_R(t). Plain numpy, no FMI.
+
+Demand. Row r is D_r(t) = scale_r * s_r(t) [m^3/s of reservoir volume, > 0 injects]:
+  * ``history``: s = f(t), the production file's rate times
+    ``RESERVOIR_M3_PER_SURFACE_M3``. The sample for t_k is the mean over
+    [t_k, t_k + H], so a zero-order-held Q with W Q_k = D_k delivers the produced volume
+    of each step exactly;
+  * ``constant``: s = value; ``series``: linear interpolation, held outside the times.
+
+Pressure references [Pa], one per pressure region:
+  * ``sigmoid`` (the paper's section 4.2): r_i(t) = y_i(t0) + (u_T - y_i(t0)) S(t - t0),
+    with the normalised logistic S(tau) = (L(tau) - L(0)) / (L(T) - L(0)),
+    L(tau) = 1 / (1 + exp(-k (tau/T - 1/2))), and S = 1 after T. S(0) = 0 and S(T) = 1
+    exactly, so the reference starts at the measured pressure and reaches u_T at T.
+    The common target u_T is
+      - ``mass-balance``: the reservoir-average pressure the demand implies at t0 + T,
+        u_T = u_mean(t0) + int_t0^t0+T sum_r D_r dt / (beta h A). With no-flux
+        boundaries, beta h A d(u_mean)/dt = sum_j Q_j exactly, so this is the one
+        common value all regions can share when sum_j Q_j = sum_r D_r;
+      - ``initial-mean``: the mean of the five y_u(t0);
+      - a number: that pressure [Pa];
+  * ``constant``: every region at ``value``; ``series``: linear interpolation.
+
+Seismicity reference [events/s]: ``background`` is the plant's R* (section 4.2), or a
+number, or a series.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant_fmu.history import RESERVOIR_M3_PER_SURFACE_M3, ProductionHistory
+
+from .scenario import DemandRow, PressureReference, SeismicityReference
+
+
+@dataclass(frozen=True)
+class StartConditions:
+    """What the references need from the plant at t0."""
+
+    y_u: np.ndarray  # (m_u,) region pressures [Pa]
+    u_mean: float  # reservoir-average pressure [Pa]
+    storage: float  # beta h A [m^3/Pa]: reservoir volume per unit of mean pressure
+    background_rate: float  # R* [events/s]
+
+
+def sigmoid(tau: np.ndarray, duration: float, steepness: float) -> np.ndarray:
+    """S(tau) of the module docstring: 0 at tau <= 0, 1 at tau >= duration."""
+    L = lambda x: 1.0 / (1.0 + np.exp(-steepness * (x - 0.5)))
+    x = np.clip(np.asarray(tau, float) / duration, 0.0, 1.0)
+    return (L(x) - L(0.0)) / (L(1.0) - L(0.0))
+
+
+def demand(rows: tuple[DemandRow, ...], production: ProductionHistory, t: np.ndarray,
+           step: float, factor: float = RESERVOIR_M3_PER_SURFACE_M3) -> np.ndarray:
+    """(len(t), n_r) samples D(t_k); t in s on the FMUs' clock, t_rel = t - t[0]."""
+    t = np.asarray(t, float)
+    out = np.empty((t.size, len(rows)))
+    for r, row in enumerate(rows):
+        if row.signal == "history":
+            s = production.mean_reservoir_rate(t, t + step, factor)
+        elif row.signal == "constant":
+            s = np.full(t.size, row.value)
+        else:
+            s = np.interp(t - t[0], row.times, row.values)
+        out[:, r] = row.scale * s
+    return out
+
+
+def pressure_references(spec: PressureReference, t_rel: np.ndarray, start: StartConditions,
+                        demand_volume: float) -> np.ndarray:
+    """(len(t_rel), m_u) references; ``demand_volume`` = int_t0^t0+T sum_r D_r dt [m^3]."""
+    t_rel = np.asarray(t_rel, float)
+    m_u = start.y_u.size
+    if spec.profile == "constant":
+        return np.full((t_rel.size, m_u), spec.value)
+    if spec.profile == "series":
+        values = np.asarray(spec.values, float)
+        if values.shape[1] != m_u:
+            raise ValueError(f"references.pressure.values: expected {m_u} pressures per time "
+                             f"(one per region), got {values.shape[1]}")
+        return np.column_stack([np.interp(t_rel, spec.times, values[:, i]) for i in range(m_u)])
+    target = pressure_target(spec, start, demand_volume)
+    S = sigmoid(t_rel, spec.duration, spec.steepness)
+    return start.y_u[None, :] + (target - start.y_u[None, :]) * S[:, None]
+
+
+def pressure_target(spec: PressureReference, start: StartConditions,
+                    demand_volume: float) -> float:
+    if spec.target == "mass-balance":
+        return start.u_mean + demand_volume / start.storage
+    if spec.target == "initial-mean":
+        return float(np.mean(start.y_u))
+    return float(spec.target)
+
+
+def seismicity_reference(spec: SeismicityReference, t_rel: np.ndarray,
+                         start: StartConditions) -> np.ndarray:
+    t_rel = np.asarray(t_rel, float)
+    if spec.profile == "series":
+        return np.interp(t_rel, spec.times, spec.values)
+    value = start.background_rate if spec.value == "background" else float(spec.value)
+    return np.full(t_rel.size, value)
