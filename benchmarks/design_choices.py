@@ -43,9 +43,11 @@ def main(argv=None):
           f"{'events':>7} {'gap':>6} {'|Q| max':>8}")
     print(f"{'':38s} {'MPa':>8} {'MPa':>8} {'ev/yr':>7} {'ev/yr':>7} {'':>7} {'rel':>6} "
           f"{'m3/s':>8}")
+    first = None
     for name, s in variants(base):
         try:
             m = run_closed_loop(s, None, None, engine="inprocess")
+            first = first or m
         except (ScenarioError, FloatingPointError) as exc:
             print(f"{name:38s} refused: {str(exc).split(': ', 2)[-1][:90]}")
             continue
@@ -55,8 +57,9 @@ def main(argv=None):
               f"{m['sr_deviation_mean_after_transient_events_per_yr']:7.2f} "
               f"{m['events']:7.1f} {m['balance_gap_relative']:6.2f} "
               f"{m['well_rate_max_m3_per_day'] / 86400:8.2f}", flush=True)
-    print(f"uncontrolled history over the same years: {m['events_uncontrolled']:.1f} events; "
-          f"no intervention R* t: {m['events_background']:.1f}")
+    print(f"as the paper: uncontrolled plant over the same years "
+          f"{first['events_uncontrolled']:.1f} events; no intervention R* t "
+          f"{first['events_background']:.1f}")
 
 
 if __name__ == "__main__":

@@ -50,6 +50,9 @@ class SuperTwistingController(TableSlave):
         self._parameter_vrs = np.array([i for i, v in enumerate(t.rows)
                                         if v.causality == "parameter"])
         self._input_vrs = np.concatenate([self._vr[g] for g in ("y_u", "y_R", "r_u", "r_R", "D")])
+        self._out_vrs = np.concatenate([self._vr[g] for g in ("Q", "sigma", "nu",
+                                                              "demand_residual")]
+                                       + [[t.vr("limit_active")]])
         self._built_for: bytes | None = None
         self.controller: SampledSuperTwisting | None = None
 
@@ -65,33 +68,30 @@ class SuperTwistingController(TableSlave):
         law = build_law({names[vr].name: float(self.values[vr]) for vr in self._parameter_vrs},
                         self.regions)
         self.controller = SampledSuperTwisting(law)
+        self._gamma10, self._R0star = self._p("gamma10"), self._p("R0star")
         self._built_for = key
 
     # ----- inputs and outputs ---------------------------------------------------------------
     def _samples(self) -> tuple[np.ndarray, np.ndarray] | str:
         """(sigma, D) from the inputs, or a message naming the first bad input."""
-        if not np.isfinite(self.values[self._input_vrs]).all():
+        v = self.values
+        if not np.isfinite(v[self._input_vrs]).all():
             for group in ("y_u", "y_R", "r_u", "r_R", "D"):
-                vals = self.values[self._vr[group]]
+                vals = v[self._vr[group]]
                 bad = np.flatnonzero(~np.isfinite(vals))
                 if bad.size:
                     return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
-        v = lambda g: self.values[self._vr[g]]
-        sigma = tracking_errors(v("y_u"), v("y_R"), v("r_u"), v("r_R"), self._p("gamma10"),
-                                self._p("R0star"))
-        D = v("D")[: self.controller.law.n_r]
-        return sigma, D
+        vr = self._vr
+        sigma = tracking_errors(v[vr["y_u"]], v[vr["y_R"]], v[vr["r_u"]], v[vr["r_R"]],
+                                self._gamma10, self._R0star)
+        return sigma, v[vr["D"][: self.controller.law.n_r]]
 
     def _write(self, out) -> None:
         ctrl = self.controller
-        law = ctrl.law
-        self.values[self._vr["Q"]] = out.Q
-        self.values[self._vr["sigma"]] = ctrl.sigma
-        self.values[self._vr["nu"]] = ctrl.nu
         residual = np.zeros(N_R_MAX)
-        residual[: law.n_r] = law.W @ out.Q - ctrl.demand
-        self.values[self._vr["demand_residual"]] = residual
-        self.values[self.TABLE.vr("limit_active")] = float(out.active)
+        residual[: ctrl.law.n_r] = ctrl.law.W @ out.Q - ctrl.demand
+        self.values[self._out_vrs] = np.concatenate([out.Q, ctrl.sigma, ctrl.nu, residual,
+                                                     [float(out.active)]])
 
     def initial_outputs(self) -> None:
         samples = self._samples()
@@ -106,10 +106,12 @@ class SuperTwistingController(TableSlave):
         samples = self._samples()
         if isinstance(samples, str):
             return samples
-        saved = self.controller.get_state()
-        out = self.controller.step(h, *samples)
-        if not (np.all(np.isfinite(out.Q)) and np.all(np.isfinite(self.controller.nu))):
-            self.controller.set_state(saved)
+        ctrl = self.controller
+        # the controller replaces its arrays on every step, so references are a snapshot
+        saved = (ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited)
+        out = ctrl.step(h, *samples)
+        if not (np.isfinite(out.Q).all() and np.isfinite(ctrl.nu).all()):
+            ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited = saved
             return "the command or nu would not be finite"
         self._write(out)
         return None

@@ -68,15 +68,9 @@ def load(args):
 
 def cmd_build(args) -> int:
     from .run import build_fmus
-    for path in build_fmus(args.out) if not args.force else _force_build(args.out):
+    for path in build_fmus(args.out, force=args.force):
         print(path)
     return 0
-
-
-def _force_build(out):
-    from controller_fmu.build import build_controller_fmu
-    from plant_fmu.build import build_plant_fmu
-    return build_plant_fmu(out, force=True), build_controller_fmu(out, force=True)
 
 
 def cmd_run(args) -> int:
@@ -146,11 +140,26 @@ def cmd_validate(args) -> int:
 def cmd_convergence(args) -> int:
     from .convergence import mesh_convergence
     scenario = load(args)
-    levels = [int(x) for x in args.levels.split(",")] if "," in args.levels else \
-        list(range(int(args.levels.split("-")[0]), int(args.levels.split("-")[-1]) + 1))
-    table = mesh_convergence(scenario, levels, progress=print if not args.quiet else None)
+    _, table = mesh_convergence(scenario, _levels(args.levels),
+                                progress=None if args.quiet else print)
     print(table)
     return 0
+
+
+def _levels(text: str) -> list[int]:
+    """``0-3`` or ``0,2,4`` -> a sorted list of at least two distinct levels."""
+    try:
+        if "-" in text:
+            first, last = (int(x) for x in text.split("-"))
+            levels = list(range(first, last + 1))
+        else:
+            levels = sorted({int(x) for x in text.split(",")})
+    except ValueError:
+        levels = []
+    if len(levels) < 2 or levels[0] < 0:
+        raise ValueError(f"--levels {text!r}: expected two or more levels >= 0, e.g. 0-3 "
+                         f"or 0,1,2")
+    return levels
 
 
 def _scenario_options(p: argparse.ArgumentParser) -> None:

@@ -8,10 +8,9 @@ communication points:
     ||sigma||_L2(T) = sqrt( int |sigma(t)|^2 dt )  [Pa s^(1/2)].
 
 The paper's normalised norms divide both by their values on the finest mesh, so they
-tend to 1. The table also gives the relative distance to the finest mesh, which is
-what converges to 0, and its observed order between successive levels (the plant's
-P1 discretisation gives 2 for smooth fields). h̄ is the mean edge length relative to
-level 0. The nodal fields are not FMU outputs, so this study uses the in-process loop,
+tend to 1. A ratio of norms can cross 1, so the table also gives a distance that must
+go to 0: d_y = max over time and regions of |y_u - y_u^finest| [MPa], with its observed
+order between successive levels. h/h0 is the mean edge length relative to level 0. The nodal fields are not FMU outputs, so this study uses the in-process loop,
 which the tests show equal to the FMU co-simulation to 1e-10.
 """
 from __future__ import annotations
@@ -41,12 +40,13 @@ def run_level(scenario: Scenario, level: int) -> dict:
     start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
     external = closed_loop.external_samples(setup, start)
     columns, _ = inprocess_columns(closed_loop.external_inputs(m_u))
-    acc = {"u2": [], "s2": []}
+    acc = {"u2": [], "s2": [], "y_u": []}
 
     def on_step(k, model, controller):
         u = model.state.u
         acc["u2"].append(float(u @ (model.disc.M @ u)))
         acc["s2"].append(float(controller.sigma @ controller.sigma))
+        acc["y_u"].append(model.region_pressures())
 
     meshes = []
     run_inprocess(setup, spin, external, Trace(columns), on_step=on_step,
@@ -57,10 +57,12 @@ def run_level(scenario: Scenario, level: int) -> dict:
         return float(np.sqrt(setup.step * (f.sum() - 0.5 * (f[0] + f[-1]))))
     mesh = meshes[0].disc.mesh.mesh
     return {"level": level, "elements": int(mesh.t.shape[1]), "edge": _mean_edge(mesh),
-            "u": integrate(acc["u2"]), "sigma": integrate(acc["s2"])}
+            "u": integrate(acc["u2"]), "sigma": integrate(acc["s2"]),
+            "y_u": np.array(acc["y_u"])}
 
 
-def mesh_convergence(scenario: Scenario, levels: list[int], progress=None) -> str:
+def mesh_convergence(scenario: Scenario, levels: list[int], progress=None):
+    """(rows, printable table); rows as returned by :func:`run_level`."""
     rows = []
     for level in sorted(levels):
         rows.append(run_level(scenario, level))
@@ -71,16 +73,13 @@ def mesh_convergence(scenario: Scenario, levels: list[int], progress=None) -> st
     lines = [f"mesh convergence, {scenario.name}, {scenario.n_steps} steps of "
              f"{scenario.step:g} s; normalised by level {fine['level']}",
              f"{'level':>5} {'elements':>8} {'h/h0':>6} {'|u|/|u_f|':>12} {'|s|/|s_f|':>12} "
-             f"{'d_u':>10} {'d_sigma':>10} {'order_u':>8} {'order_s':>8}"]
+             f"{'d_y [MPa]':>10} {'order':>6}"]
     prev = None
     for r in rows:
-        d_u = abs(r["u"] / fine["u"] - 1.0)
-        d_s = abs(r["sigma"] / fine["sigma"] - 1.0)
-        order = lambda d, p: f"{np.log2(p / d):8.2f}" if p and d else f"{'':8}"
+        d_y = float(np.abs(r["y_u"] - fine["y_u"]).max()) / 1e6
+        order = f"{np.log2(prev / d_y):6.2f}" if prev and d_y and r is not fine else ""
         lines.append(f"{r['level']:5d} {r['elements']:8d} {r['edge'] / h0:6.3f} "
                      f"{r['u'] / fine['u']:12.8f} {r['sigma'] / fine['sigma']:12.8f} "
-                     f"{d_u:10.3e} {d_s:10.3e} "
-                     f"{order(d_u, prev and prev[0]) if r is not fine else '':>8} "
-                     f"{order(d_s, prev and prev[1]) if r is not fine else '':>8}")
-        prev = (d_u, d_s)
-    return "\n".join(lines)
+                     f"{d_y:10.3e} {order:>6}")
+        prev = d_y
+    return rows, "\n".join(lines)

@@ -10,6 +10,7 @@ they do not rely on the controller's own sigma and demand_residual outputs.
   e_u = y_u - r_u [Pa],   e_R = y_R - r_R [1/s],
   ||sigma|| = || [e_u, e_R / (gamma10 R*0)] ||_2  [Pa]  (eq:error, the paper's norm),
   demand residual = ||W Q_k - D_k||_2 [m^3/s],
+  demand volume = sum_k sum_r D_kr H [m^3] (< 0: net extraction),
   balance gap = sum_k (sum_j Q_kj - sum_r D_kr) H [m^3], over the applied intervals
   (t_k < t_end): how far W Q = D lets the total rate drift from the demand when W is
   not all ones.
@@ -41,7 +42,7 @@ class LoopMetrics:
         self.last: np.ndarray | None = None
         self.acc = dict(e_u_max=0.0, e_u_sum=0.0, e_R_max=0.0, e_R_sum=0.0, n_after=0,
                         norm_max=0.0, norm_final_year_max=0.0, R_max=0.0, residual_max=0.0,
-                        D_max=0.0, Q_max=0.0, gap=0.0, demand_volume=0.0)
+                        D_max=0.0, Q_max=0.0, gap=0.0, demand_volume=0.0, demand_sum=0.0)
 
     def __call__(self, block: np.ndarray) -> None:
         a = self.acc
@@ -73,6 +74,7 @@ class LoopMetrics:
         applied = t < self.t_end - 0.5 * self.step
         a["gap"] += float(np.sum(Q[applied].sum(1) - D[applied].sum(1)) * self.step)
         a["demand_volume"] += float(np.sum(np.abs(D[applied].sum(1))) * self.step)
+        a["demand_sum"] += float(np.sum(D[applied]) * self.step)
 
     def summary(self) -> dict:
         """The metrics; those "after the transient" are None if the run ends before it."""
@@ -90,6 +92,7 @@ class LoopMetrics:
             "demand_residual_max_m3_per_s": a["residual_max"],
             "demand_residual_max_relative": a["residual_max"] / a["D_max"] if a["D_max"] else 0.0,
             "well_rate_max_m3_per_day": a["Q_max"] * 86400.0,
+            "demand_volume_Mm3": a["demand_sum"] / 1e6,
             "balance_gap_Mm3": a["gap"] / 1e6,
             "balance_gap_relative": a["gap"] / a["demand_volume"] if a["demand_volume"] else 0.0,
             "events": float(self.last[self.events] - self.first[self.events]),

@@ -29,8 +29,8 @@ from .scenario import Scenario
 from .spinup import BASELINE_COLUMNS, BASELINE_UNITS, spin_up_fmu, spin_up_pure
 
 
-def build_fmus(fmu_dir: Path) -> tuple[Path, Path]:
-    return build_plant_fmu(fmu_dir), build_controller_fmu(fmu_dir)
+def build_fmus(fmu_dir: Path, force: bool = False) -> tuple[Path, Path]:
+    return build_plant_fmu(fmu_dir, force=force), build_controller_fmu(fmu_dir, force=force)
 
 
 def _metrics(setup, columns) -> LoopMetrics:
@@ -51,9 +51,11 @@ def _units(instances: dict[str, FmuInstance], columns: list[str]) -> list[str]:
 
 
 def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
-                    progress=None, engine: str = "fmu") -> dict:
+                    progress=None, engine: str = "fmu", listeners=()) -> dict:
     """Run through the FMUs (``engine="fmu"``) or the pure classes (``"inprocess"``).
-    Returns the summary; writes the files when ``out_dir`` is given."""
+    Returns the summary; writes the files when ``out_dir`` is given. ``listeners`` get
+    every chunk of rows (see :class:`cosim.results.Trace`), with the columns in
+    ``Trace.names``."""
     setup = closed_loop.prepare(scenario)
     regions = output_regions()
     m_u = regions.m - 1
@@ -71,7 +73,10 @@ def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
     def trace_for(columns, units):
         writer = CsvWriter(out_dir / "results.csv", columns, units) if out_dir else None
         metrics = _metrics(setup, columns)
-        return Trace(columns, scenario.record_every, writer, [metrics]), writer, metrics
+        trace = Trace(columns, scenario.record_every, writer, [metrics])
+        for listener in listeners:
+            trace.listeners.append(lambda block, f=listener, c=columns: f(block, c))
+        return trace, writer, metrics
 
     loop_wall = time.perf_counter()
     writer = None
@@ -88,19 +93,24 @@ def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
                                   {"plant": setup.plant_overrides,
                                    "controller": setup.controller_overrides},
                                   external[0], {"plant": spin.state} if spin.state else None)
+                steps_wall = time.perf_counter()
                 master.run(setup.t0, setup.step, setup.n_steps, external, trace, progress)
                 trace.flush(final=True)
+                steps_wall = time.perf_counter() - steps_wall
         else:
             columns, units = inprocess_columns(external_names)
             trace, writer, metrics = trace_for(columns, units)
+            steps_wall = time.perf_counter()
             run_inprocess(setup, spin, external, trace)
             trace.flush(final=True)
+            steps_wall = time.perf_counter() - steps_wall
     except BaseException:
         if writer:
             writer.close(complete=False)
         raise
     loop_wall = time.perf_counter() - loop_wall
-    summary = _summary(setup, metrics, spin, engine, loop_wall, spin_wall)
+    summary = _summary(setup, metrics, spin, engine, loop_wall, spin_wall, start.storage)
+    summary["wall_time_steps_s"] = steps_wall
     if out_dir:
         writer.close(complete=True)
         write_baseline(out_dir, spin.baseline)
@@ -132,7 +142,7 @@ def write_baseline(out_dir: Path, baseline: np.ndarray) -> None:
 
 
 def _summary(setup, metrics: LoopMetrics, spin, engine: str, loop_wall: float,
-             spin_wall: float) -> dict:
+             spin_wall: float, storage: float) -> dict:
     s = setup.scenario
     duration = setup.n_steps * s.step
     R_star = setup.plant_params.background_rate
@@ -146,6 +156,9 @@ def _summary(setup, metrics: LoopMetrics, spin, engine: str, loop_wall: float,
         "demand_rows": setup.n_r,
     }
     out.update(metrics.summary())
+    # With no-flux boundaries beta h A d(u_mean)/dt = sum_j Q_j: what the demand alone
+    # would do to the mean pressure, next to what the wells did (u_mean_end - start).
+    out["u_mean_change_implied_by_demand_MPa"] = out["demand_volume_Mm3"] * 1e6 / storage / 1e6
     out.update({
         "events_uncontrolled": float(base[-1, 3] - base[0, 3]),
         "events_background": R_star * duration,

@@ -1,0 +1,153 @@
+"""Sampled co-simulation through the FMUs against a monolithic scipy ``solve_ivp`` BDF of
+the same closed loop, "as the paper ran it" (appendix B), at equal accuracy.
+
+The monolithic model is the continuous-time loop: the P1 plant as an ODE system
+(M u' = -c K u + F Q / (beta h), R' = R(-gamma1 u' - gamma2 (R - R*)), events' = R_mean),
+the law evaluated continuously (Q = law(sigma(t), nu, D(t)), nu' = -K2 ⌈sigma⌋^a2), the
+same spin-up state, references and demand (here sampled at t, not averaged over a step).
+Accuracy is measured against a fine-H reference: the sampled loop at H = ``--ref-step``
+(in-process, equal to the FMU loop to 1e-10). Errors are taken on the daily grid:
+
+    e_u = max_t,i |y_u,i - y_u,i^ref| [MPa],   e_N = |events(T) - events^ref(T)|.
+
+    python benchmarks/monolithic_bdf.py [--years 2] [--ref-step 1h] [--rtol 1e-3 1e-5]
+
+Every figure comes from this one run on this machine.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.sparse.linalg import splu
+
+from controller_fmu.configure import build_law
+from controller_fmu.law import tracking_errors
+from cosim import closed_loop, signals
+from cosim.durations import parse_duration
+from cosim.run import run_closed_loop
+from cosim.scenario import load_scenario
+from cosim.spinup import spin_up_pure
+from plant_fmu.history import RESERVOIR_M3_PER_SURFACE_M3
+from plant_fmu.model import ReservoirModel
+
+DAY = 86400.0
+
+
+def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
+    """solve_ivp BDF of the continuous loop from t0 over the scenario's duration; returns
+    (daily times, y_u on them (n, m_u), events at the end, wall time, nfev)."""
+    model = ReservoirModel(setup.plant_params)
+    d, p = model.disc, setup.plant_params
+    law = build_law(setup.controller_params)
+    gamma10, R0star = setup.controller_params["gamma10"], setup.controller_params["R0star"]
+    m_u = d.region_weights.shape[0] - 1
+    N = d.n_nodes
+    M_lu = splu(d.M.tocsc())
+    cK = p.diffusivity * d.K
+    source = d.F / (p.compressibility * p.thickness)
+    start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
+    s = setup.scenario
+    T_ref = s.pressure.duration
+    grid = setup.t0 + setup.step * np.arange(int(np.ceil(T_ref / setup.step)))
+    volume = float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) * setup.step
+    target = signals.pressure_target(s.pressure, start, volume)
+    f = setup.production
+
+    def rates(t, x):
+        u, R, nu = x[:N], x[N:2 * N], x[2 * N:2 * N + law.m]
+        tau = t - setup.t0
+        r_u = start.y_u + (target - start.y_u) * signals.sigmoid(tau, s.pressure.duration,
+                                                                   s.pressure.steepness)
+        D = np.array([row.scale * f.surface_rate(t) * RESERVOIR_M3_PER_SURFACE_M3
+                      for row in s.demand])
+        sigma = tracking_errors(d.region_weights[:m_u] @ u, d.region_weights[-1] @ R, r_u,
+                                start.background_rate, gamma10, R0star)
+        Q = law.unconstrained(sigma, nu, D)
+        u_t = M_lu.solve(-(cK @ u) + source @ Q)
+        R_t = R * (-model.gamma1 * u_t - p.gamma2 * (R - p.background_rate))
+        return np.concatenate([u_t, R_t, law.nu_rate(sigma), [d.mean_weights @ R]])
+
+    state = spin.state
+    x0 = np.concatenate([state.u, state.R, np.zeros(law.m), [0.0]])
+    atol = np.concatenate([np.full(N, atol_scale * 1e6), np.full(N, atol_scale * 1e-8),
+                           np.full(law.m, atol_scale * 1e-3), [atol_scale]])
+    t_end = setup.t_end
+    days = setup.t0 + DAY * np.arange(int((t_end - setup.t0) / DAY) + 1)
+    wall = time.perf_counter()
+    sol = solve_ivp(rates, (setup.t0, t_end), x0, method="BDF", rtol=rtol, atol=atol,
+                    t_eval=days)
+    wall = time.perf_counter() - wall
+    if not sol.success:
+        raise RuntimeError(f"failed at {(sol.t[-1] - setup.t0) / 365.25 / DAY:.2f} yr after "
+                           f"{wall:.1f} s: {sol.message}")
+    y_u = (d.region_weights[:m_u] @ sol.y[:N]).T
+    return days - setup.t0, y_u, sol.y[-1, -1], wall, sol.nfev
+
+
+def sampled(scenario, step, engine, fmu_dir):
+    """Run the sampled loop, return (times since t0, y_u rows, events at the end, wall)."""
+    kept = []
+
+    def keep(block, columns):
+        cols = [0] + [columns.index(f"plant.y_u[{i + 1}]") for i in range(5)]
+        kept.append(block[:, cols].copy())
+    summary = run_closed_loop(scenario.with_options(step=step), fmu_dir, None, engine=engine,
+                              listeners=[keep])
+    rows = np.vstack(kept)
+    return rows[:, 0], rows[:, 1:], summary["events"], summary["wall_time_loop_s"]
+
+
+def on_days(t, y, days):
+    return np.column_stack([np.interp(days, t, y[:, i]) for i in range(y.shape[1])])
+
+
+def main(argv=None):
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--years", type=float, default=2.0)
+    a.add_argument("--ref-step", default="1h")
+    a.add_argument("--rtol", type=float, nargs="+", default=[1e-3, 1e-5])
+    a.add_argument("--fmus", type=Path, default=Path("fmus"))
+    args = a.parse_args(argv)
+    s = load_scenario("scenario-1")
+    s = s.with_options(duration=round(args.years * 365.25) * DAY)
+    setup = closed_loop.prepare(s)
+    spin = spin_up_pure(setup, baseline=False)
+    t_ref, y_ref, n_ref, w_ref = sampled(s, parse_duration(args.ref_step), "inprocess", args.fmus)
+    days = DAY * np.arange(int(s.duration / DAY) + 1)
+    y_ref_days = on_days(t_ref, y_ref, days)
+    print(f"scenario-1 over {args.years:g} years from Dec 1991; reference: sampled loop at "
+          f"H = {args.ref_step} ({w_ref:.1f} s)")
+    print(f"{'method':34s} {'wall [s]':>9} {'e_u [MPa]':>10} {'e_events':>9}")
+    rows = {}
+    for engine in ("fmu", "inprocess"):
+        t, y, n, wall = sampled(s, DAY, engine, args.fmus)
+        e_u = np.abs(on_days(t, y, days) - y_ref_days).max() / 1e6
+        rows[engine] = (wall, e_u)
+        print(f"{'sampled H = 1 d, ' + engine:34s} {wall:9.3f} {e_u:10.4f} {abs(n - n_ref):9.4f}",
+              flush=True)
+    for rtol in args.rtol:
+        try:
+            t, y, n, wall, nfev = monolithic(setup, spin, rtol)
+        except RuntimeError as exc:
+            print(f"{f'monolithic BDF rtol {rtol:g}':34s} {exc}", flush=True)
+            continue
+        e_u = np.abs(y - y_ref_days).max() / 1e6
+        rows[f"bdf {rtol:g}"] = (wall, e_u)
+        print(f"{f'monolithic BDF rtol {rtol:g}':34s} {wall:9.3f} {e_u:10.4f} "
+              f"{abs(n - n_ref):9.4f}   ({nfev} rate evaluations)", flush=True)
+    fmu_wall, fmu_err = rows["fmu"]
+    equal = [(w, k) for k, (w, e) in rows.items() if k.startswith("bdf") and e <= fmu_err]
+    if equal:
+        w, k = min(equal)
+        print(f"FMU co-simulation is {w / fmu_wall:.1f}x faster than the cheapest {k} with "
+              f"equal or better accuracy")
+    else:
+        print("no BDF tolerance tried reached the FMU loop's accuracy; lower --rtol")
+
+
+if __name__ == "__main__":
+    main()
