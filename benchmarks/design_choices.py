@@ -1,6 +1,6 @@
 """Which design choices move the closed-loop result (README, "Where the paper is not
 reproduced"). Each line is the scenario with one change, run in-process (equal to the FMU
-co-simulation to 1e-10, see tests/cosim/test_equivalence.py).
+co-simulation to 1e-10, see tests/master/test_equivalence.py).
 
     python benchmarks/design_choices.py [scenario-1|scenario-2] [--stop 31y]
 """

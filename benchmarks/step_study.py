@@ -4,7 +4,7 @@ final year, the events, and the distance of the daily pressure outputs to the H 
 
     python benchmarks/step_study.py [--stop 31y]
 
-Runs in-process (equal to the FMU co-simulation to 1e-10; tests/cosim/test_equivalence.py).
+Runs in-process (equal to the FMU co-simulation to 1e-10; tests/master/test_equivalence.py).
 """
 from __future__ import annotations
 
