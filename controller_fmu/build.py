@@ -24,5 +24,6 @@ def build_controller_fmu(out_dir: str | Path, force: bool = False) -> Path:
     def table():
         from .table import controller_table  # needs the geometry: import only to build
         return controller_table()
+    from .nominal import output_regions
     return build_if_stale("controller_fmu.fmu", MODEL_IDENTIFIER, table, DESCRIPTION,
-                          PACKAGES, out_dir, force)
+                          PACKAGES, out_dir, force, output_regions().digest)

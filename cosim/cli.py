@@ -78,32 +78,53 @@ def cmd_run(args) -> int:
     out = Path(args.out or Path("results") / scenario.name)
     progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
     if scenario.kind == "history":
+        if args.checkpoint_every:
+            raise ValueError("--checkpoint-every: only closed-loop scenarios are checkpointed")
         from .history_run import run_history_fmu
-        summary = run_history_fmu(scenario, args.fmus, out, progress)
+        summary = run_history_fmu(scenario, args.fmus, out, progress, build=not args.no_build)
         print(f"{scenario.name}: cumulative events Dec 1991 - Jan 2023: "
               f"{summary['events_dec1991_jan2023']:.1f} (observed {summary['events_observed']});"
               f" mean pressure {summary['u_mean_start_MPa']:.1f} -> "
               f"{summary['u_mean_end_MPa']:.1f} MPa")
     else:
-        from .run import run_closed_loop
-        summary = run_closed_loop(scenario, args.fmus, out, progress)
-        print(f"{scenario.name}: {summary['steps']} steps of {summary['step_s']:g} s "
-              f"({summary['ordering']}) in {summary['wall_time_loop_s']:.2f} s "
-              f"(+ {summary['wall_time_spin_up_s']:.2f} s spin-up)")
-        print(f"  events {summary['events']:.1f} (uncontrolled {summary['events_uncontrolled']:.1f}"
-              f", no intervention R* t {summary['events_background']:.1f})")
-        if summary["pressure_error_max_after_transient_MPa"] is not None:
-            print(f"  max pressure error after the transient "
-                  f"{summary['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
-                  f"max {summary['sr_deviation_max_after_transient_events_per_yr']:.3g}, mean "
-                  f"{summary['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
-        print(f"  demand residual max {summary['demand_residual_max_relative']:.2g} (relative);"
-              f" sum Q - sum D over the run {summary['balance_gap_Mm3']:.4g} Mm3")
+        from .durations import parse_duration
+        from .run import run_closed_loop, start_checkpointed
+        every = parse_duration(args.checkpoint_every) if args.checkpoint_every else None
+        if every:
+            start_checkpointed(scenario, out, args.fmus, every, build=not args.no_build)
+        _report(run_closed_loop(scenario, args.fmus, out, progress, checkpoint_every=every,
+                                build=not args.no_build))
+    return _plots(args, out)
+
+
+def cmd_resume(args) -> int:
+    from .run import resume_run
+    out = Path(args.results)
+    _report(resume_run(out, Progress(out.name, not args.quiet and sys.stderr.isatty())))
+    return _plots(args, out)
+
+
+def _plots(args, out: Path) -> int:
     if not args.no_plots:
         from .plots import plot_results
         plot_results(out)
     print(f"results in {out}/")
     return 0
+
+
+def _report(summary: dict) -> None:
+    print(f"{summary['scenario']}: {summary['steps']} steps of {summary['step_s']:g} s "
+          f"({summary['ordering']}) in {summary['wall_time_loop_s']:.2f} s "
+          f"(+ {summary['wall_time_spin_up_s']:.2f} s spin-up)")
+    print(f"  events {summary['events']:.1f} (uncontrolled {summary['events_uncontrolled']:.1f}"
+          f", no intervention R* t {summary['events_background']:.1f})")
+    if summary["pressure_error_max_after_transient_MPa"] is not None:
+        print(f"  max pressure error after the transient "
+              f"{summary['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
+              f"max {summary['sr_deviation_max_after_transient_events_per_yr']:.3g}, mean "
+              f"{summary['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
+    print(f"  demand residual max {summary['demand_residual_max_relative']:.2g} (relative);"
+          f" sum Q - sum D over the run {summary['balance_gap_Mm3']:.4g} Mm3")
 
 
 def cmd_plot(args) -> int:
@@ -193,8 +214,19 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR,
                    help="FMU folder, built when missing or stale (default: fmus)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--no-build", action="store_true",
+                   help="use the FMUs in --fmus as they are (never rebuild them)")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    r.add_argument("--checkpoint-every", metavar="DURATION",
+                   help="write a checkpoint every DURATION of simulated time, e.g. 5y; "
+                        "continue an interrupted run with cosim resume")
     r.set_defaults(func=cmd_run)
+
+    rs = sub.add_parser("resume", help="continue a checkpointed run from its last checkpoint")
+    rs.add_argument("results", help="output folder of a run started with --checkpoint-every")
+    rs.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    rs.add_argument("--quiet", action="store_true", help="no progress output")
+    rs.set_defaults(func=cmd_resume)
 
     pl = sub.add_parser("plot", help="redraw the plots of a results folder")
     pl.add_argument("results", help="folder written by cosim run")

@@ -15,6 +15,7 @@ from controller_fmu.nominal import nominal_B0, output_regions
 from controller_fmu.table import N_R_MAX
 from controller_fmu.weights import optimise_weights
 from plant_fmu.history import ProductionHistory, load_production
+from plant_fmu.geometry import DEFAULT_GEOMETRY, load_geometry
 from plant_fmu.parameters import PlantParameters
 
 from . import signals
@@ -79,8 +80,26 @@ def prepare(scenario: Scenario) -> LoopSetup:
     except ValueError as exc:
         raise ScenarioError(f"{scenario.source}: the controller cannot be built: {exc}") \
             from None
+    check_geometry(scenario)
+    production = load_production(scenario.production) if scenario.production \
+        else load_production()
     return LoopSetup(scenario, plant_params, dict(scenario.plant), overrides, params, W,
-                     load_production(), scenario.start, scenario.step, scenario.n_steps)
+                     production, scenario.start, scenario.step, scenario.n_steps)
+
+
+def check_geometry(scenario: Scenario) -> None:
+    """The scenario's geometry file must be the one the package (and so its FMUs) was
+    built with: the FMUs carry their geometry, and the geometry fixes the wells, regions
+    and B0 (to use your own, replace plant_fmu/data/groningen.toml and reinstall)."""
+    if scenario.geometry is None:
+        return
+    geometry = load_geometry(scenario.geometry)  # a GeometryError names file and entry
+    installed = output_regions().digest
+    if geometry.digest != installed:
+        raise ScenarioError(f"{scenario.source}: geometry: {scenario.geometry} is not the "
+                            f"geometry this installation and its FMUs were built for "
+                            f"({DEFAULT_GEOMETRY}, sha256 {installed[:12]}); replace that "
+                            f"file and reinstall to use it")
 
 
 def _plant_kwargs(overrides: dict) -> dict:

@@ -7,7 +7,10 @@ get or set in the stepping loop costs one FMI call and no Python list building.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
+import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +25,15 @@ _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
 _libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _libc.free.argtypes = [ctypes.c_void_p]
+
+
+_EXTRACTED: list[str] = []
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    for folder in _EXTRACTED:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class FmuCallError(RuntimeError):
@@ -61,14 +73,19 @@ class RealGroup:
 
 
 class FmuInstance:
-    def __init__(self, path: str | Path, instance_name: str, unzip_dir: str | Path | None = None):
+    def __init__(self, path: str | Path, instance_name: str):
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such FMU (run 'cosim build')")
         self.name = instance_name
         self.description = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.description.modelVariables}
-        self.unzip_dir = extract(str(self.path), unzipdir=unzip_dir)
+        # A fresh folder for every instance: loading a pythonfmu binary again from the
+        # path of one already freed in this process segfaults at fmi2Instantiate (its
+        # PyState statics survive the dlclose; seen here every time). The folders are
+        # removed at exit, not at close, because the library stays mapped.
+        self.unzip_dir = extract(str(self.path))
+        _EXTRACTED.append(self.unzip_dir)
         self.messages: list[str] = []
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
@@ -82,6 +99,7 @@ class FmuInstance:
                              instanceName=instance_name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.alive = True
+        self.stepping = False
         self._do_step = None
 
     def _log(self, env, instance, status, category, message):
@@ -155,6 +173,7 @@ class FmuInstance:
 
     def exit_initialization(self) -> None:
         self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        self.stepping = True
 
     def step(self, t: float, h: float) -> None:
         if self._do_step is None:
@@ -180,17 +199,23 @@ class FmuInstance:
 
     def reset(self) -> None:
         self.call("fmi2Reset", self.fmu.reset)
+        self.stepping = False
 
     def close(self) -> None:
         """Terminate (if possible) and free; safe to call twice and after errors."""
         if not self.alive:
             return
         self.alive = False
-        try:
-            self.fmu.terminate()
-        except Exception:
-            pass
+        if self.stepping:  # FMI 2.0 allows fmi2Terminate only after initialization
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass
         self.fmu.freeInstance()
+        # pythonfmu put the resources folder on sys.path at instantiate; take it off, or
+        # sys.path (and every later import) grows with each instance
+        resources = str(Path(self.unzip_dir) / "resources")
+        sys.path[:] = [p for p in sys.path if p.rstrip("/") != resources]
 
     def __enter__(self):
         return self

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_fmu.build import build_plant_fmu
 from plant_fmu.history import load_production
 from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, history_steps
 
@@ -45,12 +44,18 @@ class _Window:
         return (last if ends[1] is None else ends[1]) - (first if ends[0] is None else ends[0])
 
 
-def run_history_fmu(scenario: Scenario, fmu_dir: Path, out_dir: Path, progress=None) -> dict:
-    production = load_production()
+def run_history_fmu(scenario: Scenario, fmu_dir: Path, out_dir: Path, progress=None,
+                    build: bool = True) -> dict:
+    from .closed_loop import check_geometry
+    from .run import locate_fmus
+    check_geometry(scenario)
+    production = load_production(scenario.production) if scenario.production \
+        else load_production()
+    (plant_fmu,) = locate_fmus(fmu_dir, build, names=("ReservoirPlant",))
     t0 = scenario.start
     stop = t0 + scenario.n_steps * scenario.step
     wall = time.perf_counter()
-    with FmuInstance(build_plant_fmu(fmu_dir), "plant") as plant:
+    with FmuInstance(plant_fmu, "plant") as plant:
         outputs = [v.name for v in plant.description.modelVariables if v.causality == "output"]
         units = [plant.variables[name].unit or "1" for name in outputs]
         n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")

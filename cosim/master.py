@@ -125,11 +125,31 @@ class Master:
         for port in self.ports.values():
             port.outputs.get()
 
+    def restore(self, t0: float, stop: float, parameters: dict[str, dict[str, float]],
+                states: dict[str, bytes]) -> None:
+        """Start every instance from a checkpoint: initialise, then fmi2SetFMUstate."""
+        for inst in self.instances.values():
+            inst.setup(t0, stop)
+        for name, inst in self.instances.items():
+            inst.set(parameters.get(name, {}))
+        for name, inst in self.instances.items():
+            inst.enter_initialization()
+            inst.exit_initialization()
+            inst.set_state_bytes(states[name])
+        for port in self.ports.values():
+            port.outputs.get()
+
+    def states(self) -> dict[str, bytes]:
+        return {name: inst.get_state_bytes() for name, inst in self.instances.items()}
+
     # ----- stepping -------------------------------------------------------------------------
     def run(self, t0: float, step: float, n_steps: int, external: np.ndarray, trace: Trace,
-            progress=None) -> None:
-        """Steps 1..n_steps; ``external[k]`` is the scenario's sample at t_k (row 0 is the
-        initial point). Row k of the trace is the state at t_k."""
+            progress=None, first: int = 0, checkpoint=None) -> None:
+        """Steps first+1..n_steps; ``external[k]`` is the scenario's sample at t_k (row 0
+        is the initial point). Row k of the trace is the state at t_k; a run from
+        ``first`` > 0 continues one that has recorded rows 0..first.
+        ``checkpoint = (every, callback)`` calls ``callback(k)`` after row k when k is a
+        multiple of ``every``."""
         ports = list(self.ports.values())
         n_out = [p.outputs.n for p in ports]
         slices, start = [], 1
@@ -146,10 +166,12 @@ class Master:
                 row[s] = a
             row[ext_slice] = external[k]
 
-        record(0)
+        if first == 0:
+            record(0)
         jacobi = self.ordering == "jacobi"
         report = max(1, n_steps // 200)
-        for k in range(n_steps):
+        every, save = checkpoint or (0, None)
+        for k in range(first, n_steps):
             t = t0 + k * step
             ext = external[k + 1]
             if jacobi:
@@ -169,6 +191,8 @@ class Master:
                     p.instance.step(t, step)
                     p.outputs.get()
             record(k + 1)
+            if every and (k + 1) % every == 0 and k + 1 < n_steps:
+                save(k + 1)
             if progress and (k + 1) % report == 0:
                 progress(k + 1, n_steps)
 

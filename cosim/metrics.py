@@ -76,6 +76,14 @@ class LoopMetrics:
         a["demand_volume"] += float(np.sum(np.abs(D[applied].sum(1))) * self.step)
         a["demand_sum"] += float(np.sum(D[applied]) * self.step)
 
+    def get_state(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(the accumulators, the first and last rows) for a checkpoint."""
+        return dict(self.acc), {"first": self.first, "last": self.last}
+
+    def set_state(self, acc: dict, rows: dict[str, np.ndarray]) -> None:
+        self.acc = {k: float(acc[k]) if k != "n_after" else int(acc[k]) for k in self.acc}
+        self.first, self.last = rows["first"].copy(), rows["last"].copy()
+
     def summary(self) -> dict:
         """The metrics; those "after the transient" are None if the run ends before it."""
         a = self.acc

@@ -21,24 +21,38 @@ CHUNK_ROWS = 2048
 
 
 class CsvWriter:
-    def __init__(self, path: Path, names: list[str], units: list[str]):
+    """``results.csv.partial``, renamed to ``results.csv`` by :meth:`close` on success.
+    ``resume_at`` reopens a partial file cut back to that many bytes (a checkpoint's)."""
+
+    def __init__(self, path: Path, names: list[str], units: list[str],
+                 resume_at: int | None = None):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = open(self.partial, "w", encoding="utf-8")
-        self.file.write(",".join(names) + "\n" + ",".join(units) + "\n")
-        self.rows = 0
+        if resume_at is None:
+            self.file = open(self.partial, "wb")
+            self.file.write((",".join(names) + "\n" + ",".join(units) + "\n").encode())
+        else:
+            self.file = open(self.partial, "rb+")
+            self.file.truncate(resume_at)
+            self.file.seek(resume_at)
 
     def write(self, rows: np.ndarray) -> None:
         # repr round-trips a float64 exactly, so a results file compares to 1e-16
-        self.file.write("".join(",".join(map(repr, row)) + "\n" for row in rows.tolist()))
-        self.rows += len(rows)
+        self.file.write("".join(",".join(map(repr, row)) + "\n"
+                                for row in rows.tolist()).encode())
 
-    def close(self, complete: bool) -> None:
+    def sync(self) -> int:
+        """Flush to disk; the file's length in bytes."""
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        return self.file.tell()
+
+    def close(self, complete: bool, keep_partial: bool = False) -> None:
         self.file.close()
         if complete:
             os.replace(self.partial, self.path)
-        else:
+        elif not keep_partial:
             self.partial.unlink(missing_ok=True)
 
 
@@ -46,13 +60,13 @@ class Trace:
     """Every communication point, in chunks; see the module docstring."""
 
     def __init__(self, names: list[str], every: int = 1, writer: CsvWriter | None = None,
-                 listeners=(), chunk: int = CHUNK_ROWS):
+                 listeners=(), chunk: int = CHUNK_ROWS, index: int = 0):
         self.names = list(names)
         self.column = {n: i for i, n in enumerate(self.names)}
         self.every, self.writer, self.listeners = every, writer, list(listeners)
         self.buffer = np.empty((chunk, len(self.names)))
         self.fill = 0
-        self.index = 0  # communication-point index of buffer row 0
+        self.index = index  # communication-point index of buffer row 0
         self.last = np.full(len(self.names), np.nan)  # the last row, for the final point
 
     def row(self) -> np.ndarray:

@@ -8,6 +8,7 @@ Writes into the output folder:
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -16,21 +17,45 @@ import numpy as np
 
 from controller_fmu.build import build_controller_fmu
 from controller_fmu.nominal import output_regions
+from fmi_facade.build import fmu_geometry
 from fmi_facade.variables import SECONDS_PER_YEAR
 from plant_fmu.build import build_plant_fmu
+from plant_fmu.geometry import DEFAULT_GEOMETRY
 
-from . import closed_loop
+from . import checkpoint, closed_loop
 from .fmu_instance import FmuInstance
 from .inprocess import run_inprocess
 from .master import Master
 from .metrics import LoopMetrics
-from .results import CsvWriter, Trace, atomic_write
-from .scenario import Scenario
+from .results import CsvWriter, Trace, atomic_write, read_results
+from .scenario import Scenario, scenario_from_json
 from .spinup import BASELINE_COLUMNS, BASELINE_UNITS, spin_up_fmu, spin_up_pure
 
 
 def build_fmus(fmu_dir: Path, force: bool = False) -> tuple[Path, Path]:
     return build_plant_fmu(fmu_dir, force=force), build_controller_fmu(fmu_dir, force=force)
+
+
+def locate_fmus(fmu_dir: Path, build: bool = True, names=("ReservoirPlant",
+                                                          "SuperTwistingController")):
+    """The FMUs in ``fmu_dir``, (re)built when stale unless ``build`` is False; each must
+    carry the geometry this installation uses."""
+    if build:
+        paths = build_fmus(fmu_dir) if len(names) == 2 else (build_plant_fmu(fmu_dir),)
+    else:
+        paths = tuple(Path(fmu_dir) / f"{n}.fmu" for n in names)
+        for p in paths:
+            if not p.is_file():
+                raise FileNotFoundError(f"{p}: no such FMU (run 'cosim build --out "
+                                        f"{fmu_dir}')")
+    installed = output_regions().digest
+    for p in paths:
+        built_for = fmu_geometry(p)
+        if built_for != installed:
+            raise ValueError(f"{p}: built for geometry sha256 {str(built_for)[:12]}, not the "
+                             f"installed {DEFAULT_GEOMETRY.name} (sha256 {installed[:12]}); "
+                             f"rebuild it with 'cosim build --out {Path(p).parent}'")
+    return paths
 
 
 def _metrics(setup, columns) -> LoopMetrics:
@@ -50,30 +75,47 @@ def _units(instances: dict[str, FmuInstance], columns: list[str]) -> list[str]:
     return units
 
 
-def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
-                    progress=None, engine: str = "fmu", listeners=()) -> dict:
+def run_closed_loop(scenario: Scenario, fmu_dir: Path | None, out_dir: Path | None,
+                    progress=None, engine: str = "fmu", listeners=(),
+                    checkpoint_every: float | None = None, resume: tuple | None = None,
+                    build: bool = True) -> dict:
     """Run through the FMUs (``engine="fmu"``) or the pure classes (``"inprocess"``).
     Returns the summary; writes the files when ``out_dir`` is given. ``listeners`` get
-    every chunk of rows (see :class:`cosim.results.Trace`), with the columns in
-    ``Trace.names``."""
+    every chunk of rows (see :class:`cosim.results.Trace`) and the columns.
+    ``checkpoint_every`` [s of simulated time] writes checkpoints (:mod:`cosim.checkpoint`);
+    ``resume`` is a loaded checkpoint to continue from (see :func:`resume_run`)."""
+    if resume and engine != "fmu":
+        raise ValueError("only FMU runs are checkpointed and resumed")
     setup = closed_loop.prepare(scenario)
     regions = output_regions()
     m_u = regions.m - 1
     wall = time.perf_counter()
     if engine == "fmu":
-        plant_fmu, controller_fmu = build_fmus(fmu_dir)
-        spin = spin_up_fmu(plant_fmu, setup)
+        plant_fmu, controller_fmu = locate_fmus(fmu_dir, build)
+    if resume:
+        meta, states, arrays = resume
+        outputs_t0, spin_wall = arrays["outputs_t0"], meta["spin_wall"]
+        baseline = read_results(out_dir / "baseline.csv")[2]
     else:
-        spin = spin_up_pure(setup)
-    spin_wall = time.perf_counter() - wall
-    start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
+        spin = spin_up_fmu(plant_fmu, setup) if engine == "fmu" else spin_up_pure(setup)
+        outputs_t0, baseline, spin_wall = spin.outputs_t0, spin.baseline, \
+            time.perf_counter() - wall
+        if out_dir:
+            write_baseline(out_dir, baseline)
+    start = closed_loop.start_conditions(setup, outputs_t0[:m_u], outputs_t0[-3])
     external = closed_loop.external_samples(setup, start)
     external_names = closed_loop.external_inputs(m_u)
+    first = meta["k"] if resume else 0
+    saving = bool(checkpoint_every and out_dir and engine == "fmu")
 
     def trace_for(columns, units):
-        writer = CsvWriter(out_dir / "results.csv", columns, units) if out_dir else None
+        writer = CsvWriter(out_dir / "results.csv", columns, units,
+                           meta["csv_bytes"] if resume else None) if out_dir else None
         metrics = _metrics(setup, columns)
-        trace = Trace(columns, scenario.record_every, writer, [metrics])
+        if resume:
+            metrics.set_state(meta["metrics"], arrays)
+        trace = Trace(columns, scenario.record_every, writer, [metrics],
+                      index=first + 1 if resume else 0)
         for listener in listeners:
             trace.listeners.append(lambda block, f=listener, c=columns: f(block, c))
         return trace, writer, metrics
@@ -89,12 +131,24 @@ def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
                                 external_names, scenario.ordering)
                 trace, writer, metrics = trace_for(master.columns,
                                                    _units(instances, master.columns))
-                master.initialize(setup.t0, setup.t_end,
-                                  {"plant": setup.plant_overrides,
-                                   "controller": setup.controller_overrides},
-                                  external[0], {"plant": spin.state} if spin.state else None)
+                parameters = {"plant": setup.plant_overrides,
+                              "controller": setup.controller_overrides}
+                if resume:
+                    master.restore(setup.t0, setup.t_end, parameters, states)
+                else:
+                    master.initialize(setup.t0, setup.t_end, parameters, external[0],
+                                      {"plant": spin.state} if spin.state else None)
+
+                def save(k: int) -> None:
+                    trace.flush(final=False)
+                    acc, rows = metrics.get_state()
+                    checkpoint.save(out_dir, {"k": k, "csv_bytes": writer.sync(),
+                                              "metrics": acc, "spin_wall": spin_wall},
+                                    master.states(), {**rows, "outputs_t0": outputs_t0})
+                every = max(1, round(checkpoint_every / setup.step)) if saving else 0
                 steps_wall = time.perf_counter()
-                master.run(setup.t0, setup.step, setup.n_steps, external, trace, progress)
+                master.run(setup.t0, setup.step, setup.n_steps, external, trace, progress,
+                           first=first, checkpoint=(every, save) if saving else None)
                 trace.flush(final=True)
                 steps_wall = time.perf_counter() - steps_wall
         else:
@@ -105,17 +159,58 @@ def run_closed_loop(scenario: Scenario, fmu_dir: Path, out_dir: Path | None,
             trace.flush(final=True)
             steps_wall = time.perf_counter() - steps_wall
     except BaseException:
-        if writer:
-            writer.close(complete=False)
+        if writer:  # a checkpointed run keeps its partial results for cosim resume
+            writer.close(complete=False, keep_partial=saving)
         raise
     loop_wall = time.perf_counter() - loop_wall
-    summary = _summary(setup, metrics, spin, engine, loop_wall, spin_wall, start.storage)
+    summary = _summary(setup, metrics, baseline, engine, loop_wall, spin_wall, start.storage)
     summary["wall_time_steps_s"] = steps_wall
     if out_dir:
         writer.close(complete=True)
-        write_baseline(out_dir, spin.baseline)
+        checkpoint.remove(out_dir)
         atomic_write(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def start_checkpointed(scenario: Scenario, out_dir: Path, fmu_dir: Path,
+                       checkpoint_every: float, build: bool = True) -> None:
+    """Record the run in ``out_dir`` (the whole scenario, the FMUs and their digests) so
+    that ``cosim resume`` can continue it, or start it again if no checkpoint exists."""
+    fmus = [str(p) for p in locate_fmus(fmu_dir, build)]
+    checkpoint.write_run(out_dir, {"scenario": scenario.to_json(), "fmu_dir": str(fmu_dir),
+                                   "fmu_sha256": [_sha256(p) for p in fmus],
+                                   "checkpoint_every_s": checkpoint_every})
+    checkpoint.remove(out_dir)
+
+
+def resume_run(out_dir: Path, progress=None) -> dict:
+    """Continue the run recorded in ``out_dir`` from its last checkpoint (or from its
+    start if it has none yet)."""
+    out_dir = Path(out_dir)
+    run = checkpoint.read_run(out_dir)
+    if (out_dir / "results.csv").exists() and not (out_dir / "results.csv.partial").exists():
+        raise checkpoint.CheckpointError(f"{out_dir}: the run is already complete")
+    try:
+        scenario = scenario_from_json(run["scenario"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise checkpoint.CheckpointError(f"{out_dir / checkpoint.RUN}: no readable scenario "
+                                         f"({exc})") from None
+    fmu_dir = Path(run["fmu_dir"])
+    now = [_sha256(p) for p in locate_fmus(fmu_dir, build=False)]
+    if now != run["fmu_sha256"]:
+        raise checkpoint.CheckpointError(f"{out_dir / checkpoint.RUN}: the FMUs in {fmu_dir} "
+                                         f"changed since the run started; resume with the "
+                                         f"FMUs it started with")
+    loaded = checkpoint.load(out_dir)
+    if loaded is not None and not (out_dir / "results.csv.partial").exists():
+        raise checkpoint.CheckpointError(f"{out_dir}: results.csv.partial is missing")
+    return run_closed_loop(scenario, fmu_dir, out_dir, progress,
+                           checkpoint_every=run["checkpoint_every_s"], resume=loaded,
+                           build=False)
+
+
+def _sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def inprocess_columns(external_names: list[str]) -> tuple[list[str], list[str]]:
@@ -141,12 +236,12 @@ def write_baseline(out_dir: Path, baseline: np.ndarray) -> None:
     writer.close(complete=True)
 
 
-def _summary(setup, metrics: LoopMetrics, spin, engine: str, loop_wall: float,
+def _summary(setup, metrics: LoopMetrics, baseline, engine: str, loop_wall: float,
              spin_wall: float, storage: float) -> dict:
     s = setup.scenario
     duration = setup.n_steps * s.step
     R_star = setup.plant_params.background_rate
-    base = spin.baseline
+    base = baseline
     out = {
         "kind": "closed-loop", "scenario": s.name, "source": s.source, "engine": engine,
         "ordering": s.ordering,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from plant_fmu.history import date_to_seconds
@@ -85,6 +85,10 @@ class Scenario:
     weight_values: tuple[tuple[float, ...], ...] = ()
     pressure: PressureReference = PressureReference()
     seismicity: SeismicityReference = SeismicityReference()
+    #: the geometry file the scenario is written for (None: the installed one)
+    geometry: str | None = None
+    #: the production file of the history signal and the spin-up (None: the packaged one)
+    production: str | None = None
 
     @property
     def start(self) -> float:
@@ -109,6 +113,23 @@ class Scenario:
         new = replace(self, **changes)
         _check_run_fields(new, "command line")
         return new
+
+
+    def to_json(self) -> dict:
+        """Every field, as JSON values (:func:`scenario_from_json` inverts it exactly)."""
+        d = asdict(self)
+        d["start_date"] = self.start_date.isoformat()
+        return d
+
+
+def scenario_from_json(d: dict) -> Scenario:
+    tup = lambda v: tuple(tup(x) for x in v) if isinstance(v, list) else v
+    d = {k: tup(v) for k, v in d.items()}
+    d["start_date"] = dt.date.fromisoformat(d["start_date"])
+    d["demand"] = tuple(DemandRow(**{k: tup(v) for k, v in row.items()}) for row in d["demand"])
+    d["pressure"] = PressureReference(**{k: tup(v) for k, v in d["pressure"].items()})
+    d["seismicity"] = SeismicityReference(**{k: tup(v) for k, v in d["seismicity"].items()})
+    return Scenario(**d)
 
 
 # ----- reading ----------------------------------------------------------------------------
@@ -194,7 +215,7 @@ class _Reader:
         d = self.data
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
-                 "weights", "references"}
+                 "weights", "references", "geometry", "production"}
         self.only(d, "", known)
         kind = self.get(d, "kind", "kind", str, "closed-loop", ("closed-loop", "history"))
         start = self.get(d, "start", "start", dt.date)
@@ -208,6 +229,8 @@ class _Reader:
             step=self.duration(d, "step", "step", "1d"),
             record_every=self.get(d, "record_every", "record_every", int, 1),
             plant=self.parameters("plant"),
+            geometry=self.path_field("geometry"),
+            production=self.path_field("production"),
         )
         if kind == "history":
             s = Scenario(**common, spin_up=False)
@@ -228,6 +251,16 @@ class _Reader:
             )
         _check_run_fields(s, str(self.path))
         return s
+
+    def path_field(self, key: str) -> str | None:
+        """A file named in the scenario, relative to the scenario file's folder."""
+        value = self.get(self.data, key, key, str, None)
+        if value is None:
+            return None
+        path = (self.path.parent / value).resolve()
+        if not path.is_file():
+            raise self.error(key, f"no such file {value!r} (looked for {path})")
+        return str(path)
 
     def demand_rows(self) -> tuple[DemandRow, ...]:
         rows = self.data.get("demand", [])

@@ -19,6 +19,8 @@ from .model_description import model_description
 from .variables import SECONDS_PER_DAY, SECONDS_PER_YEAR
 
 FINGERPRINT_ENTRY = "resources/fingerprint.txt"
+#: sha256 of the geometry file the FMU was built with, for masters to check
+GEOMETRY_ENTRY = "resources/geometry.sha256"
 
 # pythonfmu loads the class from this script; the physics stays in the packages.
 # pythonfmu 0.7's findClass() re-executes the script at every fmi2Instantiate and then
@@ -54,16 +56,21 @@ def fingerprint(packages: list[Path], extra: str = "") -> str:
     return h.hexdigest()
 
 
-def fmu_fingerprint(fmu: Path) -> str | None:
+def fmu_fingerprint(fmu: Path, entry: str = FINGERPRINT_ENTRY) -> str | None:
     try:
         with zipfile.ZipFile(fmu) as z:
-            return z.read(FINGERPRINT_ENTRY).decode().strip()
+            return z.read(entry).decode().strip()
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
 
 
+def fmu_geometry(fmu: Path) -> str | None:
+    """The geometry digest an FMU of ours was built with (None if it does not say)."""
+    return fmu_fingerprint(fmu, GEOMETRY_ENTRY)
+
+
 def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], out_dir: Path,
-              model_description: bytes, print_: str) -> Path:
+              model_description: bytes, print_: str, geometry_digest: str) -> Path:
     """Write ``out_dir/<model_identifier>.fmu``; ``print_`` is the build fingerprint."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -76,17 +83,19 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
-                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY):
+                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY):
                     continue
                 dst.writestr(item, src.read(item.filename))
             dst.writestr("modelDescription.xml", model_description)
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
+            dst.writestr(GEOMETRY_ENTRY, geometry_digest + "\n")
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
 
 
 def build_if_stale(facade_module: str, model_identifier: str, table_factory, description: str,
-                   packages: list[Path], out_dir: str | Path, force: bool = False) -> Path:
+                   packages: list[Path], out_dir: str | Path, force: bool = False,
+                   geometry_digest: str = "") -> Path:
     """``out_dir/<model_identifier>.fmu``, rebuilt only when its sources changed.
 
     ``table_factory()`` gives the variable table; it is called only when building."""
@@ -98,4 +107,5 @@ def build_if_stale(facade_module: str, model_identifier: str, table_factory, des
                             default_step=SECONDS_PER_DAY, default_stop=31 * SECONDS_PER_YEAR,
                             generation_tool=f"induced-seismicity toolkit (pythonfmu "
                                             f"{pythonfmu.__version__} + fmi_facade)")
-    return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml, print_)
+    return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml, print_,
+                     geometry_digest)

@@ -166,7 +166,7 @@ class TableSlave(Fmi2Slave):
     def _settable(self, vr: int) -> bool:
         v = self.TABLE.rows[vr]
         if v.causality == "input":
-            return self.phase != "terminated"
+            return self.phase in ("instantiated", "initialization", "step")
         if v.causality == "parameter":
             return self.phase in ("instantiated", "initialization") or (
                 v.variability == "tunable" and self.phase == "step")
@@ -194,7 +194,8 @@ class TableSlave(Fmi2Slave):
 
     def _build_or_fail(self, enter_error: bool = False):
         try:
-            self.build()
+            with np.errstate(all="ignore"):  # extreme parameters are refused, not warned
+                self.build()
         except ValueError as exc:
             self.error = f"invalid parameters: {exc}"
             if enter_error:
@@ -214,7 +215,10 @@ class TableSlave(Fmi2Slave):
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
             return self._refuse(f"fmi2DoStep: step starts at t = {current_time} s but the "
                                 f"FMU is at t = {self.time} s")
-        problem = self.advance(float(current_time), float(step_size))
+        # The result is checked for finiteness; numpy's overflow warnings would only
+        # print to the host's stderr.
+        with np.errstate(all="ignore"):
+            problem = self.advance(float(current_time), float(step_size))
         if problem:
             return self._refuse(problem)
         self.time = float(current_time) + float(step_size)
@@ -226,7 +230,7 @@ class TableSlave(Fmi2Slave):
 
     @_entry(_none)
     def terminate(self):
-        self._require_phase("fmi2Terminate", "step", "initialization", "error")
+        self._require_phase("fmi2Terminate", "step")  # stepComplete or stepFailed
         self.phase = "terminated"
 
     # ----- values -------------------------------------------------------------------------

@@ -5,7 +5,7 @@ Layout::
     b"ISCSTATE" | u32 header length | JSON header | array bytes ... | sha256 of all before
 
 The header names the model and the geometry digest, and lists each array's name, dtype
-(only float64, int64 and bool are accepted), shape and byte range. Decoding checks the
+(only float64, int64, bool and uint8 are accepted), shape and byte range. Decoding checks the
 magic, the checksum, the model, the digest and every size before it builds an array, so a
 corrupted or foreign blob is refused with a message and nothing in it is ever executed.
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 MAGIC = b"ISCSTATE"
 VERSION = 1
-_DTYPES = {"<f8": np.float64, "<i8": np.int64, "|b1": np.bool_}
+_DTYPES = {"<f8": np.float64, "<i8": np.int64, "|b1": np.bool_, "|u1": np.uint8}
 
 
 class StateBlobError(ValueError):
@@ -30,7 +30,9 @@ def encode(model: str, digest: str, arrays: dict[str, np.ndarray]) -> bytes:
     entries, chunks, offset = [], [], 0
     for name, value in arrays.items():
         a = np.asarray(value)  # tobytes() writes C order; ascontiguousarray would make 0-d 1-d
-        if a.dtype.kind == "f":
+        if a.dtype == np.uint8:  # raw bytes, e.g. an FMU state inside a checkpoint
+            pass
+        elif a.dtype.kind == "f":
             a = a.astype("<f8", copy=False)
         elif a.dtype.kind in "iu":
             a = a.astype("<i8", copy=False)

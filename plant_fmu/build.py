@@ -14,4 +14,4 @@ PACKAGES = [Path(plant_facade.__file__).parent, Path(fmi_facade.__file__).parent
 def build_plant_fmu(out_dir: str | Path, force: bool = False) -> Path:
     cls = plant_facade.ReservoirPlant
     return build_if_stale("plant_fmu.fmu", plant_facade.MODEL_IDENTIFIER, lambda: cls.TABLE,
-                          cls.description, PACKAGES, out_dir, force)
+                          cls.description, PACKAGES, out_dir, force, cls.DIGEST)

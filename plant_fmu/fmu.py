@@ -17,6 +17,9 @@ from .model import PlantState, ReservoirModel, _cached_geometry
 from .parameters import PlantParameters
 
 MODEL_IDENTIFIER = "ReservoirPlant"
+#: a doStep that would need more backward-Euler sub-steps than this is refused, so an
+#: enormous step size cannot hang the host (1e6 daily sub-steps are 2700 years)
+MAX_SUBSTEPS = 1_000_000
 _P = PlantParameters()
 
 
@@ -102,6 +105,11 @@ class ReservoirPlant(TableSlave):
         self.values[self._out_vrs] = self.model.outputs(self.model.initial_state())
 
     def advance(self, t: float, h: float) -> str | None:
+        n, _ = self.model.substeps(h)
+        if n > MAX_SUBSTEPS:
+            return (f"a step of {h:.6g} s needs {n:.3g} sub-steps of max_step = "
+                    f"{self.model.params.max_step:g} s (at most {MAX_SUBSTEPS}); take "
+                    f"shorter steps or raise max_step")
         Q = self.values[self._q_vrs]
         if not np.isfinite(Q).all():
             i = np.flatnonzero(~np.isfinite(Q))[0]

@@ -29,6 +29,11 @@ from .parameters import PlantParameters
 from .seismicity import logistic_step
 
 
+#: A step shorter than this [s] leaves the state as it is: the pressure changes by less
+#: than its round-off, and u_t = du/dt would be round-off divided by a vanishing dt.
+NEGLIGIBLE_STEP = 1e-3
+
+
 @dataclass(frozen=True)
 class PlantState:
     u: np.ndarray  # (N,) Pa
@@ -71,11 +76,14 @@ class ReservoirModel:
 
     def substeps(self, H: float) -> tuple[int, float]:
         # The tolerance keeps H = k * max_step from taking k + 1 steps through round-off.
-        n = max(1, math.ceil(H / self.params.max_step * (1 - 1e-12)))
+        ratio = H / self.params.max_step * (1 - 1e-12)
+        n = max(1, math.ceil(ratio)) if ratio < 2**62 else 2**62  # no overflow on huge H
         return n, H / n
 
     def advance(self, state: PlantState, Q: np.ndarray, H: float) -> PlantState:
         """The state after H seconds with the well fluxes Q [m^3/s] held constant."""
+        if H < NEGLIGIBLE_STEP:
+            return state
         p = self.params
         n, dt = self.substeps(H)
         source = self._source_per_flux @ Q

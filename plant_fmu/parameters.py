@@ -46,5 +46,9 @@ class PlantParameters:
                 raise ValueError(f"{f.name} must be a finite number, got {value!r}")
             if f.name in positive and not value > 0:
                 raise ValueError(f"{f.name} must be positive, got {value!r}")
+        storage = self.compressibility * self.thickness
+        if not (storage > 0 and math.isfinite(1.0 / storage)):
+            raise ValueError(f"compressibility * thickness = {storage!r} 1/Pa m makes the "
+                             f"source 1/(beta h) overflow")
         if int(self.refinement) != self.refinement or not 0 <= self.refinement <= 6:
             raise ValueError(f"refinement must be an integer in 0..6, got {self.refinement!r}")

@@ -1,0 +1,87 @@
+"""Checkpoints of a closed-loop run, so that ``cosim resume DIR`` continues it.
+
+A run with ``--checkpoint-every DURATION`` writes into its output folder:
+  * ``run.json`` at the start: the whole scenario as run (file and command line), the
+    FMU folder and the FMUs' sha256, enough to start the run again from nothing;
+  * ``checkpoint.bin`` every DURATION of simulated time: both FMU states
+    (fmi2SerializeFMUstate), the metrics' accumulators, the step index k and the length
+    of ``results.csv.partial`` at k, which was flushed to disk first.
+``checkpoint.bin`` is written as ``checkpoint.bin.partial`` and renamed, so it is always a
+complete checkpoint; the results file only becomes ``results.csv`` when the run
+completes. Resuming truncates ``results.csv.partial`` to the recorded length and steps
+on from k, and gives the same files as a run that was never interrupted (same
+checkpoint schedule; a test kills a real run with SIGKILL). The file is the pickle-free,
+checksummed container of :mod:`fmi_facade.state_blob`.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fmi_facade import state_blob
+
+CHECKPOINT, RUN = "checkpoint.bin", "run.json"
+_KIND, _DIGEST = "cosim-checkpoint", "v1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint or run folder that cannot be resumed; the message names the file."""
+
+
+def _durable_replace(partial: Path, path: Path) -> None:
+    with open(partial, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(partial, path)
+
+
+def save(out_dir: Path, meta: dict, states: dict[str, bytes],
+         arrays: dict[str, np.ndarray]) -> None:
+    items = {"meta": np.frombuffer(json.dumps(meta).encode(), np.uint8)}
+    items.update({f"state:{k}": np.frombuffer(v, np.uint8) for k, v in states.items()})
+    items.update({f"array:{k}": v for k, v in arrays.items()})
+    path = Path(out_dir) / CHECKPOINT
+    partial = path.with_name(path.name + ".partial")
+    partial.write_bytes(state_blob.encode(_KIND, _DIGEST, items))
+    _durable_replace(partial, path)
+
+
+def load(out_dir: Path) -> tuple[dict, dict[str, bytes], dict[str, np.ndarray]] | None:
+    """(meta, FMU states, arrays), or None when the run has no checkpoint yet."""
+    path = Path(out_dir) / CHECKPOINT
+    if not path.exists():
+        return None
+    try:
+        items = state_blob.decode(path.read_bytes(), _KIND, _DIGEST)
+        meta = json.loads(items.pop("meta").tobytes())
+    except (OSError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"{path}: not a usable checkpoint ({exc})") from None
+    states = {k[6:]: v.tobytes() for k, v in items.items() if k.startswith("state:")}
+    arrays = {k[6:]: v for k, v in items.items() if k.startswith("array:")}
+    return meta, states, arrays
+
+
+def write_run(out_dir: Path, run: dict) -> None:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    partial = out_dir / (RUN + ".partial")
+    partial.write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
+    _durable_replace(partial, out_dir / RUN)
+
+
+def read_run(out_dir: Path) -> dict:
+    path = Path(out_dir) / RUN
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no run to resume here (was it started with "
+                              f"--checkpoint-every?)") from None
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+
+
+def remove(out_dir: Path) -> None:
+    for name in (CHECKPOINT, CHECKPOINT + ".partial"):
+        (Path(out_dir) / name).unlink(missing_ok=True)
