@@ -67,9 +67,12 @@ def load(args):
 
 
 def cmd_build(args) -> int:
+    from signals_fmu.build import build_signals_fmu
+
     from .run import build_fmus
     for path in build_fmus(args.out, force=args.force):
         print(path)
+    print(build_signals_fmu(args.out, force=args.force))
     return 0
 
 
@@ -125,6 +128,18 @@ def _report(summary: dict) -> None:
               f"{summary['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
     print(f"  demand residual max {summary['demand_residual_max_relative']:.2g} (relative);"
           f" sum Q - sum D over the run {summary['balance_gap_Mm3']:.4g} Mm3")
+
+
+def cmd_ssp(args) -> int:
+    from .ssp import write_ssp
+    scenario = load(args)
+    if scenario.kind != "closed-loop":
+        raise ValueError(f"{scenario.name}: only closed-loop scenarios make an SSP")
+    exp = write_ssp(scenario, Path(args.out), args.fmus, build=not args.no_build)
+    print(f"{args.out}: {scenario.name}, {exp['steps']} steps of {exp['step']:g} s")
+    print(f"  run it: ecos simulate --path {args.out} --stopTime {exp['stop']!r} "
+          f"--stepSize {exp['step']!r} --parameterSet initialValues")
+    return 0
 
 
 def cmd_plot(args) -> int:
@@ -202,7 +217,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True)
 
-    b = sub.add_parser("build", help="write ReservoirPlant.fmu and SuperTwistingController.fmu")
+    b = sub.add_parser("build", help="write ReservoirPlant.fmu, SuperTwistingController.fmu "
+                                     "and ScenarioSignals.fmu")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help="folder (default: fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
@@ -227,6 +243,14 @@ def parser() -> argparse.ArgumentParser:
     rs.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rs.add_argument("--quiet", action="store_true", help="no progress output")
     rs.set_defaults(func=cmd_resume)
+
+    sp = sub.add_parser("ssp", help="write the closed loop of a scenario as an SSP 1.0 "
+                                    "package (plant, controller, signals FMUs)")
+    _scenario_options(sp)
+    sp.add_argument("--out", required=True, help="the .ssp file to write")
+    sp.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
+    sp.add_argument("--no-build", action="store_true", help="never rebuild the FMUs")
+    sp.set_defaults(func=cmd_ssp)
 
     pl = sub.add_parser("plot", help="redraw the plots of a results folder")
     pl.add_argument("results", help="folder written by cosim run")

@@ -8,7 +8,9 @@ sources and of the geometry, used to reuse an FMU that is up to date.
 from __future__ import annotations
 
 import hashlib
+import sys
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -37,7 +39,7 @@ from {module} import {name} as _Facade
 class {name}(_Facade):
     pass
 """
-_SOURCE_SUFFIXES = {".py", ".toml", ".csv"}
+_SOURCE_SUFFIXES = {".py", ".toml", ".csv", ".c"}
 
 
 def source_files(packages: list[Path]) -> list[Path]:
@@ -49,7 +51,9 @@ def source_files(packages: list[Path]) -> list[Path]:
 
 
 def fingerprint(packages: list[Path], extra: str = "") -> str:
-    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n".encode())
+    # the native helper bakes in this Python's paths: another Python means another FMU
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n{sys.executable}\n"
+                       .encode())
     for f in source_files(packages):
         h.update(f"{f.parent.name}/{f.name}\n".encode())
         h.update(f.read_bytes())
@@ -80,17 +84,41 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
         script = tmp / f"{model_identifier}.py"
         script.write_text(SCRIPT.format(module=facade_module, name=model_identifier))
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=packages)
+        linux = f"binaries/linux64/{model_identifier}.so"
+        shim = _native_shim(raw, linux, tmp)
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
                 if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY):
                     continue
+                if shim and item.filename == linux:
+                    dst.writestr(item, shim[0].read_bytes())  # the patched binary
+                    continue
                 dst.writestr(item, src.read(item.filename))
+            if shim:
+                dst.write(shim[1], f"binaries/linux64/{shim[1].name}")
             dst.writestr("modelDescription.xml", model_description)
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
             dst.writestr(GEOMETRY_ENTRY, geometry_digest + "\n")
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
+
+
+def _native_shim(raw: Path, linux_binary: str, tmp: Path):
+    """(patched binary, helper library), or None with a warning when the helper cannot
+    be built here: the FMU then runs in Python hosts (fmpy) only."""
+    from .native import NativeBuildError, add_python_shim
+    if not sys.platform.startswith("linux"):
+        return None
+    binary = tmp / Path(linux_binary).name
+    with zipfile.ZipFile(raw) as z:
+        binary.write_bytes(z.read(linux_binary))
+    try:
+        return binary, add_python_shim(binary)
+    except NativeBuildError as exc:
+        warnings.warn(f"{Path(linux_binary).name}: built without the helper for non-Python "
+                      f"hosts ({exc}); it will load in fmpy only", stacklevel=3)
+        return None
 
 
 def build_if_stale(facade_module: str, model_identifier: str, table_factory, description: str,

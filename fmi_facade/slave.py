@@ -123,6 +123,9 @@ class TableSlave(Fmi2Slave):
     def initial_outputs(self) -> None:
         """Write the outputs at the start time into ``self.values`` (initialization mode)."""
 
+    def initialized(self) -> None:
+        """Called when fmi2ExitInitializationMode has succeeded (the step phase begins)."""
+
     @abstractmethod
     def advance(self, t: float, h: float) -> str | None:
         """Advance from ``t`` by ``h``; return None on success or a message on refusal
@@ -191,6 +194,7 @@ class TableSlave(Fmi2Slave):
         self._build_or_fail(enter_error=True)
         self.initial_outputs()
         self.phase = "step"
+        self.initialized()
 
     def _build_or_fail(self, enter_error: bool = False):
         try:

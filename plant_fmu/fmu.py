@@ -7,8 +7,11 @@ fmi2ExitInitializationMode, where they are validated.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from fmi_facade import state_blob
 from fmi_facade.slave import TableSlave
 from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
 
@@ -17,6 +20,7 @@ from .model import PlantState, ReservoirModel, _cached_geometry
 from .parameters import PlantParameters
 
 MODEL_IDENTIFIER = "ReservoirPlant"
+INITIAL_STATE_FILE = "initial_state.bin"
 #: a doStep that would need more backward-Euler sub-steps than this is refused, so an
 #: enormous step size cannot hang the host (1e6 daily sub-steps are 2700 years)
 MAX_SUBSTEPS = 1_000_000
@@ -100,9 +104,21 @@ class ReservoirPlant(TableSlave):
         params = self._parameters()
         if self.model is None or self.model.params != params:
             self.model = ReservoirModel(params, _GEOMETRY)
+            self._initial_state_from_resources()
+
+    def _initial_state_from_resources(self) -> None:
+        """A copy of this FMU with ``resources/initial_state.bin`` (a serialised state of
+        ours; ``cosim ssp`` writes the spun-up plant there) starts from that state's
+        fields instead of the uniform initial pressure: hosts without
+        fmi2SetFMUstate can then run the scenario from its spin-up."""
+        path = Path(self.resources or ".") / INITIAL_STATE_FILE
+        if not path.is_file():
+            return
+        arrays = state_blob.decode(path.read_bytes(), type(self).__name__, self.DIGEST)
+        self.restore_arrays(arrays)
 
     def initial_outputs(self) -> None:
-        self.values[self._out_vrs] = self.model.outputs(self.model.initial_state())
+        self.values[self._out_vrs] = self.model.outputs()
 
     def advance(self, t: float, h: float) -> str | None:
         n, _ = self.model.substeps(h)

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-SUBCOMMANDS = ["build", "run", "plot", "list", "validate", "convergence"]
+SUBCOMMANDS = ["build", "run", "resume", "ssp", "plot", "list", "validate", "convergence"]
 
 
 def cosim(*args, cwd=None):
@@ -70,6 +70,8 @@ def test_help_everywhere(command):
     assert r.returncode == 0 and "usage: cosim" in r.stdout
 
 
-def test_validate_exit_code_counts_problems(plant_fmu_path, controller_fmu_path):
-    r = cosim("validate", str(plant_fmu_path), str(controller_fmu_path))
-    assert r.returncode == 0 and r.stdout.count("no problems") == 2
+def test_validate_exit_code_counts_problems(plant_fmu_path, controller_fmu_path, fmu_dir):
+    from signals_fmu.build import build_signals_fmu
+    r = cosim("validate", str(plant_fmu_path), str(controller_fmu_path),
+              str(build_signals_fmu(fmu_dir)))
+    assert r.returncode == 0 and r.stdout.count("no problems") == 3
