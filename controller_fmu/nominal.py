@@ -24,6 +24,7 @@ The structural checks (W and B0 W̄ of full row rank, l in [-1, 0], positive gai
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -95,7 +96,8 @@ def check_constants(beta0: float, beta: float, gamma10: float, R0star: float,
     if not beta0 < 2.0 * beta:
         raise ValueError(f"eq:constants requires beta0 < 2 beta (|Delta B_u| < 1); got "
                          f"beta0 = {beta0:.6g} 1/Pa, beta = {beta:.6g} 1/Pa")
-    ratio = beta0 * gamma1_max * R_bound / (beta * gamma10 * R0star)
+    denominator = beta * gamma10 * R0star  # may underflow to 0 for tiny positive values
+    ratio = beta0 * gamma1_max * R_bound / denominator if denominator > 0 else math.inf
     if not ratio < 2.0:
         raise ValueError(f"eq:constants requires beta0 gamma1_max R_bound / (beta gamma10 "
                          f"R0star) < 2 (|Delta B_R| < 1); got {ratio:.6g}: raise gamma10 "

@@ -142,6 +142,37 @@ def cmd_ssp(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ValueError("cosim sweep needs dask.distributed: pip install "
+                         "'induced-seismicity-cosim[sweep]'") from None
+    from .sweep import summarise, sweep, _read_done, SAMPLES
+    scenario = load(args)
+    if scenario.kind != "closed-loop":
+        raise ValueError(f"{scenario.name}: only closed-loop scenarios are swept")
+    if args.samples < 1:
+        raise ValueError(f"--samples must be at least 1, got {args.samples}")
+    out = Path(args.out or Path("results") / f"{scenario.name}-sweep")
+    progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
+    result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
+                   args.workers, progress, build=not args.no_build)
+    records = [r for i, r in sorted(_read_done(out / SAMPLES).items()) if i < args.samples]
+    s = summarise(records)
+    print(f"{scenario.name}: {result['samples']} samples ({result['computed']} computed now "
+          f"in {result['wall_time_s']:.1f} s, {result['failed']} failed); proof conditions "
+          f"held in {s['conditions_held']}")
+    for key in ("events", "pressure_error_max_after_transient_MPa",
+                "sr_deviation_mean_after_transient_events_per_yr"):
+        if key in s:
+            v = s[key]
+            print(f"  {key}: median {v['median']:.3g}, 95 % {v['p95']:.3g}, "
+                  f"range {v['min']:.3g} .. {v['max']:.3g}")
+    print(f"results in {out}/")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .plots import plot_results
     for path in plot_results(Path(args.results)):
@@ -251,6 +282,20 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
     sp.add_argument("--no-build", action="store_true", help="never rebuild the FMUs")
     sp.set_defaults(func=cmd_ssp)
+
+    sw = sub.add_parser("sweep", help="Monte Carlo over the uncertain plant parameters on "
+                                      "Dask (local cluster unless --scheduler)")
+    _scenario_options(sw)
+    sw.add_argument("--samples", type=int, required=True, help="number of samples")
+    sw.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sw.add_argument("--scheduler", help="address of a dask scheduler, e.g. tcp://host:8786 "
+                                        "(default: a local cluster)")
+    sw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    sw.add_argument("--out", help="output folder (default results/SCENARIO-sweep)")
+    sw.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
+    sw.add_argument("--no-build", action="store_true", help="never rebuild the FMUs")
+    sw.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    sw.set_defaults(func=cmd_sweep)
 
     pl = sub.add_parser("plot", help="redraw the plots of a results folder")
     pl.add_argument("results", help="folder written by cosim run")

@@ -26,6 +26,10 @@ from .durations import parse_duration
 BUILTIN_DIR = Path(__file__).parent / "scenarios"
 DEFAULT_SCENARIO = "scenario-1"
 ORDERINGS = ("gauss-seidel", "jacobi")
+#: the uncertain plant parameters of Assumption 3 that ``cosim sweep`` draws, and their
+#: default relative half-widths
+SWEEP_DEFAULTS = {"diffusivity": 0.3, "compressibility": 0.3, "gamma1_max": 0.3,
+                  "gamma2": 0.3, "background_rate": 0.3, "density_width_scale": 0.3}
 TARGETS = ("mass-balance", "initial-mean")
 
 
@@ -89,6 +93,9 @@ class Scenario:
     geometry: str | None = None
     #: the production file of the history signal and the spin-up (None: the packaged one)
     production: str | None = None
+    #: ``cosim sweep``: relative half-width of the uniform range of each uncertain plant
+    #: parameter around its value (0.3: from 0.7 to 1.3 times it)
+    sweep: dict = field(default_factory=lambda: dict(SWEEP_DEFAULTS))
 
     @property
     def start(self) -> float:
@@ -215,7 +222,7 @@ class _Reader:
         d = self.data
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
-                 "weights", "references", "geometry", "production"}
+                 "weights", "references", "geometry", "production", "sweep"}
         self.only(d, "", known)
         kind = self.get(d, "kind", "kind", str, "closed-loop", ("closed-loop", "history"))
         start = self.get(d, "start", "start", dt.date)
@@ -248,9 +255,28 @@ class _Reader:
                 **self.weights(),
                 pressure=self.pressure(refs.get("pressure", {})),
                 seismicity=self.seismicity(refs.get("seismicity", {})),
+                sweep=self.sweep(),
             )
         _check_run_fields(s, str(self.path))
         return s
+
+    def sweep(self) -> dict:
+        ranges = dict(SWEEP_DEFAULTS)
+        table = self.table("sweep", ("ranges",))
+        given = table.get("ranges", {})
+        if not isinstance(given, dict):
+            raise self.error("sweep.ranges", "expected a table of parameter = half-width")
+        for name, value in given.items():
+            where = f"sweep.ranges.{name}"
+            if name not in SWEEP_DEFAULTS:
+                raise self.error(where, f"not an uncertain parameter (known: "
+                                        f"{', '.join(SWEEP_DEFAULTS)})")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not 0 <= value < 1:
+                raise self.error(where, f"expected a relative half-width in [0, 1), got "
+                                        f"{value!r}")
+            ranges[name] = float(value)
+        return ranges
 
     def path_field(self, key: str) -> str | None:
         """A file named in the scenario, relative to the scenario file's folder."""

@@ -49,6 +49,9 @@ def plant_table(geometry: Geometry) -> VariableTable:
             **par),
         Var("max_step", unit="s", display_unit="d", start=_P.max_step, min=0.0,
             description="largest internal time step", **par),
+        Var("density_width_scale", unit="1", start=_P.density_width_scale, min=0.0,
+            description="multiplies the width of the event density d(x) (its spatial scale)",
+            **par),
     ]
     rows += [Var(f"Q[{i + 1}]", causality="input", variability="continuous", unit="m3/s",
                  display_unit="Mm3/yr", start=0.0,
@@ -76,7 +79,8 @@ def plant_table(geometry: Geometry) -> VariableTable:
 
 _GEOMETRY = _cached_geometry(str(DEFAULT_GEOMETRY))
 PARAMETER_NAMES = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
-                   "background_rate", "initial_pressure", "refinement", "max_step")
+                   "background_rate", "initial_pressure", "refinement", "max_step",
+                   "density_width_scale")
 
 
 class ReservoirPlant(TableSlave):

@@ -17,7 +17,7 @@ committed only if it is finite, so a refused step leaves the state untouched.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -60,7 +60,12 @@ class ReservoirModel:
         self.geometry = geometry
         self.disc = _cached_discretization(geometry, int(params.refinement))
         self.diffusion = ImplicitDiffusion(self.disc.M, self.disc.K, params.diffusivity)
-        self.gamma1 = params.gamma1_max * self.disc.density
+        density = self.disc.density
+        if params.density_width_scale != 1.0:
+            d = geometry.density
+            density = replace(d, width_km=d.width_km * params.density_width_scale)(
+                self.disc.mesh.mesh.p.T / 1e3)
+        self.gamma1 = params.gamma1_max * density
         self._source_per_flux = self.disc.F / (params.compressibility * params.thickness)
         self._sr_weights = self.disc.region_weights[-1]
         self.state = self.initial_state()

@@ -35,10 +35,13 @@ class PlantParameters:
     refinement: int = 0
     #: largest internal time step [s]; a communication step is cut into equal sub-steps
     max_step: float = 86400.0
+    #: multiplies the width of the event density d(x) of the geometry file (its spatial
+    #: scale; 1 = as calibrated). An amplitude scale would duplicate gamma1_max.
+    density_width_scale: float = 1.0
 
     def __post_init__(self):
         positive = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
-                    "background_rate", "max_step")
+                    "background_rate", "max_step", "density_width_scale")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \

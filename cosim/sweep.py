@@ -1,0 +1,241 @@
+"""``cosim sweep``: Monte Carlo over the uncertain plant parameters on Dask, each sample a
+full co-simulation through the two FMUs, the controller keeping its nominal values
+(the paper's robustness claim, Assumption 3).
+
+Sample i draws, from ``numpy.random.default_rng([seed, i])`` (so sample i is the same
+whatever N), a factor uniform in [1 - r, 1 + r] for each parameter of
+``Scenario.sweep`` (c_hy, beta, gamma1^M, gamma2, R*, the width of d(x); r = 0.3 unless
+the scenario's ``[sweep.ranges]`` says otherwise) and multiplies the plant's value.
+
+Where it runs: ``--scheduler tcp://host:port`` uses an existing dask.distributed cluster;
+without it a LocalCluster with one single-threaded worker process per core. The FMUs
+travel with the tasks as bytes, and each worker process writes them once into its own
+folder and loads them there, so workers need no shared file system.
+
+Nothing is lost: each finished sample, or its error, is appended to ``samples.jsonl``
+(flushed and fsynced) as it arrives. Running the same command again reads that file and
+submits only the samples that are missing. ``sweep.json`` records what the folder holds
+(scenario, seed, ranges); another sweep into the same folder is refused.
+
+Outputs: ``metrics.csv`` (one row per sample), ``distributions.png`` and
+``envelope.png`` (the 5-50-95 % band and the extremes of the outputs over time).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from controller_fmu.nominal import output_regions
+from fmi_facade.variables import SECONDS_PER_YEAR
+from plant_fmu.parameters import PlantParameters
+
+from .scenario import Scenario, scenario_from_json
+
+SAMPLES, HEADER = "samples.jsonl", "sweep.json"
+SERIES_EVERY = 30 * 86400.0  # the envelope's resolution [s]
+METRICS = ("pressure_error_max_after_transient_MPa", "pressure_error_mean_after_transient_MPa",
+           "sr_deviation_max_after_transient_events_per_yr",
+           "sr_deviation_mean_after_transient_events_per_yr", "events",
+           "demand_residual_max_relative", "delta_B_u", "delta_B_R", "wall_time_s")
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run or resume; the message names the file."""
+
+
+def factors(scenario: Scenario, seed: int, i: int) -> dict[str, float]:
+    rng = np.random.default_rng([seed, i])
+    names = sorted(scenario.sweep)
+    draws = rng.uniform(-1.0, 1.0, len(names))
+    return {n: 1.0 + scenario.sweep[n] * u for n, u in zip(names, draws)}
+
+
+def sample_scenario(scenario: Scenario, f: dict[str, float]) -> Scenario:
+    nominal = PlantParameters(**{k: v for k, v in scenario.plant.items()
+                                 if k != "refinement"})
+    plant = {n: getattr(nominal, n) * f[n] for n in f}
+    return scenario.with_options(overrides={"plant": plant})
+
+
+def delta_B(setup) -> tuple[float, float]:
+    """The two entries of ||Delta B|| (eq:DeltaB2, in the pointwise form of
+    :func:`controller_fmu.nominal.check_constants`) for the sample's true beta and
+    gamma1^M against the controller's nominal values; the proof needs both < 1."""
+    p, c = setup.plant_params, setup.controller_params
+    d_u = abs(c["beta0"] / p.compressibility - 1.0)
+    d_R = abs(c["beta0"] * p.gamma1_max * c["R_bound"]
+              / (p.compressibility * c["gamma10"] * c["R0star"]) - 1.0)
+    return d_u, d_R
+
+
+# ----- on a worker ---------------------------------------------------------------------------
+
+_FMU_CACHE: dict[str, Path] = {}
+
+
+def _fmu_folder(fmus: dict[str, bytes]) -> Path:
+    """This worker process's copy of the FMUs (written once per content)."""
+    key = hashlib.sha256(b"".join(fmus[n] for n in sorted(fmus))).hexdigest()
+    if key not in _FMU_CACHE:
+        folder = Path(tempfile.mkdtemp(prefix="cosim-sweep-fmus-"))
+        for name, blob in fmus.items():
+            (folder / name).write_bytes(blob)
+        _FMU_CACHE[key] = folder
+    return _FMU_CACHE[key]
+
+
+def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -> dict:
+    """One sample, never raising: the metrics and the output series, or the error."""
+    from . import closed_loop
+    from .run import run_closed_loop
+    start = time.perf_counter()
+    scenario = scenario_from_json(scenario_json)
+    f = factors(scenario, seed, i)
+    out = {"sample": i, "factors": f, "worker_pid": os.getpid()}
+    try:
+        s = sample_scenario(scenario, f)
+        out["delta_B_u"], out["delta_B_R"] = delta_B(closed_loop.prepare(s))
+        series = []
+        every = max(1, round(SERIES_EVERY / s.step))
+        m_u = output_regions().m - 1
+
+        def keep(block, columns):
+            k = np.rint(block[:, 0] / s.step).astype(int)
+            cols = [0] + [columns.index(f"plant.y_u[{j + 1}]") for j in range(m_u)] \
+                + [columns.index("plant.y_R[1]"), columns.index("plant.events")]
+            series.append(block[k % every == 0][:, cols])
+        summary = run_closed_loop(s, _fmu_folder(fmus), None, build=False, listeners=[keep])
+        out.update({k: summary[k] for k in METRICS if k in summary})
+        rows = np.vstack(series)
+        rows[:, -1] -= rows[0, -1]  # events since the start
+        out["series"] = rows.tolist()
+        out["conditions_held"] = bool(out["delta_B_u"] < 1 and out["delta_B_R"] < 1)
+    except Exception as exc:  # reported, not lost
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        out["traceback"] = traceback.format_exc(limit=5)
+    out["wall_time_s"] = time.perf_counter() - start
+    return out
+
+
+# ----- on the client -------------------------------------------------------------------------
+
+def _read_done(path: Path) -> dict[int, dict]:
+    """The samples already in the file; a last line cut by an interruption is dropped."""
+    done = {}
+    if not path.exists():
+        return done
+    good = 0
+    with open(path, "rb") as f:
+        for line in f:
+            try:
+                record = json.loads(line)
+            except ValueError:
+                break
+            done[int(record["sample"])] = record
+            good += len(line)
+    if good != path.stat().st_size:
+        with open(path, "rb+") as f:
+            f.truncate(good)
+    return done
+
+
+def _check_header(out: Path, header: dict) -> None:
+    header = json.loads(json.dumps(header))  # as it reads back (tuples become lists)
+    path = out / HEADER
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except ValueError:
+            raise SweepError(f"{path}: unreadable") from None
+        if old != header:
+            raise SweepError(f"{path}: this folder holds another sweep (scenario, seed or "
+                             f"ranges differ); use another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        partial = path.with_name(path.name + ".partial")
+        partial.write_text(json.dumps(header, indent=2) + "\n")
+        os.replace(partial, path)
+
+
+def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
+          scheduler: str | None = None, workers: int | None = None, progress=None,
+          build: bool = True) -> dict:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from .run import locate_fmus
+    out = Path(out)
+    header = {"scenario": scenario.to_json(), "seed": seed}
+    _check_header(out, header)
+    done = _read_done(out / SAMPLES)
+    missing = [i for i in range(samples) if i not in done]
+    fmus = {p.name: p.read_bytes() for p in locate_fmus(fmu_dir, build)}
+    wall = time.perf_counter()
+    if missing:
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(scheduler or cluster)
+        try:
+            scenario_json = scenario.to_json()
+            fmus_future = client.scatter([fmus], broadcast=True)[0]
+            futures = [client.submit(run_sample, scenario_json, seed, i, fmus_future,
+                                     key=f"sample-{seed}-{i}", pure=False) for i in missing]
+            with open(out / SAMPLES, "a", encoding="utf-8") as f:
+                for n, future in enumerate(as_completed(futures), start=1):
+                    record = future.result()
+                    f.write(json.dumps(record) + "\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+                    done[record["sample"]] = record
+                    if progress:
+                        progress(n, len(missing))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wall = time.perf_counter() - wall
+    records = [done[i] for i in sorted(done) if i < samples]
+    write_table(out, records)
+    from .sweep_plots import plot_sweep
+    plot_sweep(out, records, scenario)
+    failed = [r for r in records if "error" in r]
+    return {"samples": len(records), "computed": len(missing), "failed": len(failed),
+            "wall_time_s": wall, "out": str(out)}
+
+
+def write_table(out: Path, records: list[dict]) -> None:
+    names = sorted({k for r in records for k in r.get("factors", {})})
+    lines = [",".join(["sample", "error"] + [f"factor_{n}" for n in names] + list(METRICS)
+                      + ["conditions_held"])]
+    for r in records:
+        error = r.get("error", "").replace(",", ";").replace("\n", " ")
+        values = [str(r["sample"]), error] + [repr(r["factors"].get(n, np.nan)) for n in names]
+        values += [repr(r.get(m)) if r.get(m) is not None else "" for m in METRICS]
+        values.append(str(r.get("conditions_held", "")))
+        lines.append(",".join(values))
+    path = out / "metrics.csv"
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text("\n".join(lines) + "\n")
+    os.replace(partial, path)
+
+
+def summarise(records: list[dict]) -> dict:
+    ok = [r for r in records if "error" not in r]
+    pick = lambda k: np.array([r[k] for r in ok if r.get(k) is not None], float)
+    out = {"samples": len(records), "failed": len(records) - len(ok),
+           "conditions_held": int(sum(r.get("conditions_held", False) for r in ok))}
+    for k in METRICS:
+        v = pick(k)
+        if v.size:
+            out[k] = {"min": float(v.min()), "median": float(np.median(v)),
+                      "p95": float(np.percentile(v, 95)), "max": float(v.max())}
+    return out
