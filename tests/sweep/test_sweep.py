@@ -65,3 +65,31 @@ def test_resume_computes_only_missing_samples(quick, fmu_dir, tmp_path):
     assert text.startswith(first) and sorted(r["sample"] for r in _lines(tmp_path)) == [0, 1, 2, 3]
     with pytest.raises(SweepError, match="holds another sweep"):
         sweep(quick, 4, 4, tmp_path, fmu_dir, workers=2)
+
+
+def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, tmp_path):
+    """--scheduler: a scheduler and a worker started as a user would, with the dask CLI."""
+    import socket
+    import subprocess
+    import sys
+    import time
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port),
+                               "--dashboard-address", ":0"], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(2)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
+                                       address, "--nthreads", "1", "--nworkers", "1",
+                                       "--dashboard-address", ":0"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        result = sweep(quick, 2, 5, tmp_path, fmu_dir, scheduler=address)
+        assert result["computed"] == 2 and result["failed"] == 0
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=60)
