@@ -15,7 +15,6 @@ which the tests show equal to the FMU co-simulation to 1e-10.
 """
 from __future__ import annotations
 
-from dataclasses import replace
 
 import numpy as np
 

@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from controller_fmu.nominal import output_regions
-from fmi_facade.variables import SECONDS_PER_YEAR
 from plant_fmu.parameters import PlantParameters
 
 from .scenario import Scenario, scenario_from_json

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.long
 def test_full_scenario_through_the_fmus(name, fmu_dir, tmp_path):
     s = load_scenario(name)
     summary = run_closed_loop(s, fmu_dir, tmp_path / "fmu")
-    pure = run_closed_loop(s, fmu_dir, tmp_path / "pure", engine="inprocess")
+    run_closed_loop(s, fmu_dir, tmp_path / "pure", engine="inprocess")
     (names, _, a), (_, _, b) = (read_results(tmp_path / d / "results.csv")
                                 for d in ("fmu", "pure"))
     scale = np.maximum(np.abs(b).max(axis=0), 1e-300)
