@@ -16,6 +16,7 @@ import pytest
 from cosim.fmu_instance import FmuInstance
 
 HOST = Path(__file__).with_name("fmi2_host.c")
+TWO = Path(__file__).with_name("two_fmu_host.c")
 INPUTS = {
     "plant": {"Q[1]": -0.5, "Q[2]": -0.5, "Q[20]": 0.25},
     "controller": {**{f"y_u[{i}]": 30e6 + i * 1e5 for i in range(1, 6)}, "y_R[1]": 3e-8,
@@ -25,14 +26,18 @@ INPUTS = {
 STEPS, H = 20, 86400.0
 
 
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
+def _compile(source: Path, tmp_path_factory) -> Path:
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.fail("no C compiler: the non-Python host test needs cc or gcc")
-    exe = tmp_path_factory.mktemp("host") / "fmi2_host"
-    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(HOST), "-ldl"], check=True)
+    exe = tmp_path_factory.mktemp("host") / source.stem
+    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(source), "-ldl"], check=True)
     return exe
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    return _compile(HOST, tmp_path_factory)
 
 
 def _unpacked(path: Path, tmp: Path) -> Path:
@@ -91,3 +96,17 @@ def test_no_crash_at_host_exit_over_many_runs(host, name, plant_fmu_path, contro
         r, _ = _run_host(host, path, tmp_path / str(run), name)
         assert r.returncode == 0, (run, r.returncode, r.stderr[-2000:])
         assert "corrupted" not in r.stderr and "double free" not in r.stderr
+
+
+def test_both_fmus_in_one_c_host_exit_cleanly_every_time(tmp_path_factory, tmp_path,
+                                                         plant_fmu_path, controller_fmu_path):
+    """Two pythonfmu FMUs in one process is where the exit crash lives: left to start and
+    finalise Python itself, pythonfmu crashed this host at unload in 9 of 10 runs."""
+    exe = _compile(TWO, tmp_path_factory)
+    args = [str(exe)]
+    for path in (plant_fmu_path, controller_fmu_path):
+        md = fmpy.read_model_description(str(path))
+        args += [str(_unpacked(path, tmp_path)), md.coSimulation.modelIdentifier, md.guid]
+    for run in range(15):
+        r = subprocess.run(args, capture_output=True, text=True, env={}, timeout=300)
+        assert r.returncode == 0, (run, r.returncode, r.stderr[-2000:])
