@@ -51,10 +51,7 @@ def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
     source = d.F / (p.compressibility * p.thickness)
     start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
     s = setup.scenario
-    T_ref = s.pressure.duration
-    grid = setup.t0 + setup.step * np.arange(int(np.ceil(T_ref / setup.step)))
-    volume = float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) * setup.step
-    target = signals.pressure_target(s.pressure, start, volume)
+    target = signals.pressure_target(s.pressure, start, closed_loop.reference_demand_volume(setup))
     f = setup.production
 
     def rates(t, x):

@@ -148,7 +148,7 @@ def cmd_sweep(args) -> int:
     except ImportError:
         raise ValueError("cosim sweep needs dask.distributed: pip install "
                          "'induced-seismicity-cosim[sweep]'") from None
-    from .sweep import summarise, sweep, _read_done, SAMPLES
+    from .sweep import summarise, sweep
     scenario = load(args)
     if scenario.kind != "closed-loop":
         raise ValueError(f"{scenario.name}: only closed-loop scenarios are swept")
@@ -158,8 +158,7 @@ def cmd_sweep(args) -> int:
     progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
     result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
                    args.workers, progress, build=not args.no_build)
-    records = [r for i, r in sorted(_read_done(out / SAMPLES).items()) if i < args.samples]
-    s = summarise(records)
+    s = summarise(result["records"])
     print(f"{scenario.name}: {result['samples']} samples ({result['computed']} computed now "
           f"in {result['wall_time_s']:.1f} s, {result['failed']} failed); proof conditions "
           f"held in {s['conditions_held']}")
@@ -229,6 +228,13 @@ def _levels(text: str) -> list[int]:
     return levels
 
 
+def _fmu_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR,
+                   help="FMU folder, built when missing or stale (default: fmus)")
+    p.add_argument("--no-build", action="store_true",
+                   help="use the FMUs in --fmus as they are (never rebuild them)")
+
+
 def _scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="built-in name (cosim list) or TOML file; "
                                                "default scenario-1")
@@ -258,11 +264,8 @@ def parser() -> argparse.ArgumentParser:
                                    "summary and plots")
     _scenario_options(r)
     r.add_argument("--out", help="output folder (default: results/SCENARIO)")
-    r.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR,
-                   help="FMU folder, built when missing or stale (default: fmus)")
+    _fmu_options(r)
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    r.add_argument("--no-build", action="store_true",
-                   help="use the FMUs in --fmus as they are (never rebuild them)")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     r.add_argument("--checkpoint-every", metavar="DURATION",
                    help="write a checkpoint every DURATION of simulated time, e.g. 5y; "
@@ -279,8 +282,7 @@ def parser() -> argparse.ArgumentParser:
                                     "package (plant, controller, signals FMUs)")
     _scenario_options(sp)
     sp.add_argument("--out", required=True, help="the .ssp file to write")
-    sp.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
-    sp.add_argument("--no-build", action="store_true", help="never rebuild the FMUs")
+    _fmu_options(sp)
     sp.set_defaults(func=cmd_ssp)
 
     sw = sub.add_parser("sweep", help="Monte Carlo over the uncertain plant parameters on "
@@ -292,8 +294,7 @@ def parser() -> argparse.ArgumentParser:
                                         "(default: a local cluster)")
     sw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
     sw.add_argument("--out", help="output folder (default results/SCENARIO-sweep)")
-    sw.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR, help="FMU folder")
-    sw.add_argument("--no-build", action="store_true", help="never rebuild the FMUs")
+    _fmu_options(sw)
     sw.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     sw.set_defaults(func=cmd_sweep)
 

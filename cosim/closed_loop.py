@@ -7,6 +7,7 @@ start from :func:`prepare`, so they run the same law on the same samples.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import lru_cache
 
 import numpy as np
 
@@ -130,7 +131,17 @@ def weights(scenario: Scenario, params: dict, regions) -> np.ndarray:
     incidence = np.array([[params[f"B0_incidence[{i + 1},{j + 1}]"] for j in range(n)]
                           for i in range(regions.m)])
     B0 = nominal_B0(regions, params["beta0"], params["thickness"], incidence)
-    return optimise_weights(B0, pattern).W
+    return _optimised(B0.tobytes(), B0.shape, pattern.tobytes(), pattern.shape).copy()
+
+
+@lru_cache(maxsize=32)
+def _optimised(B0: bytes, B0_shape, pattern: bytes, pattern_shape) -> np.ndarray:
+    """optimise_weights is deterministic (seeded) but takes ~0.25 s; sweeps, resumes and
+    convergence studies prepare the same design many times."""
+    W = optimise_weights(np.frombuffer(B0).reshape(B0_shape),
+                         np.frombuffer(pattern).reshape(pattern_shape)).W
+    W.flags.writeable = False
+    return W
 
 
 # ----- wiring --------------------------------------------------------------------------------
@@ -156,16 +167,23 @@ def start_conditions(setup: LoopSetup, y_u0: np.ndarray, u_mean0: float) -> sign
                                    p.compressibility * p.thickness * area, p.background_rate)
 
 
+def reference_demand_volume(setup: LoopSetup) -> float:
+    """int_t0^t0+T sum_r D_r dt [m^3] over the pressure reference's duration T, on the
+    grid of steps (what the ``mass-balance`` target needs)."""
+    s = setup.scenario
+    if not s.demand:
+        return 0.0
+    grid = setup.t0 + setup.step * np.arange(int(np.ceil(s.pressure.duration / setup.step
+                                                         - 1e-9)))
+    return float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) \
+        * setup.step
+
+
 def external_samples(setup: LoopSetup, start: signals.StartConditions) -> np.ndarray:
     """(n_steps + 1, m_u + 1 + N_R_MAX): r_u, r_R and D (unused rows 0) at every t_k."""
     s, t_rel = setup.scenario, setup.t_rel
     D = signals.demand(s.demand, setup.production, setup.t0 + t_rel, setup.step)
-    # The demand volume over the reference's duration, on the same grid of steps:
-    T = s.pressure.duration
-    grid = setup.t0 + setup.step * np.arange(int(np.ceil(T / setup.step - 1e-9)))
-    volume = float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) \
-        * setup.step if s.demand else 0.0
-    r_u = signals.pressure_references(s.pressure, t_rel, start, volume)
+    r_u = signals.pressure_references(s.pressure, t_rel, start, reference_demand_volume(setup))
     r_R = signals.seismicity_reference(s.seismicity, t_rel, start)
     out = np.zeros((t_rel.size, start.y_u.size + 1 + N_R_MAX))
     m_u = start.y_u.size

@@ -18,6 +18,7 @@ from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, history_steps
 from .fmu_instance import FmuInstance
 from .results import CsvWriter, Trace, atomic_write
 from .scenario import Scenario
+from .spinup import start_alone
 
 
 class _Window:
@@ -56,16 +57,9 @@ def run_history_fmu(scenario: Scenario, fmu_dir: Path, out_dir: Path, progress=N
     stop = t0 + scenario.n_steps * scenario.step
     wall = time.perf_counter()
     with FmuInstance(plant_fmu, "plant") as plant:
-        outputs = [v.name for v in plant.description.modelVariables if v.causality == "output"]
+        outputs, q, y = start_alone(plant, t0, stop, scenario.plant)
         units = [plant.variables[name].unit or "1" for name in outputs]
-        n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
-        q = plant.group([f"Q[{i + 1}]" for i in range(n_wells)])
-        y = plant.group(outputs)
-        plant.setup(t0, stop)
-        plant.set(scenario.plant)
-        plant.enter_initialization()
-        plant.exit_initialization()
-        t, fluxes = history_steps(production, scenario.step, stop, n_wells, start=t0)
+        t, fluxes = history_steps(production, scenario.step, stop, q.n, start=t0)
         names = ["time"] + [f"plant.{o}" for o in outputs]
         writer = CsvWriter(out_dir / "results.csv", names, ["s"] + units)
         window = _Window(t0, 0, names.index("plant.events"))

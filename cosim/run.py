@@ -32,16 +32,23 @@ from .scenario import Scenario, scenario_from_json
 from .spinup import BASELINE_COLUMNS, BASELINE_UNITS, spin_up_fmu, spin_up_pure
 
 
+def _builders() -> dict:
+    from signals_fmu.build import build_signals_fmu
+    return {"ReservoirPlant": build_plant_fmu, "SuperTwistingController": build_controller_fmu,
+            "ScenarioSignals": build_signals_fmu}
+
+
 def build_fmus(fmu_dir: Path, force: bool = False) -> tuple[Path, Path]:
     return build_plant_fmu(fmu_dir, force=force), build_controller_fmu(fmu_dir, force=force)
 
 
 def locate_fmus(fmu_dir: Path, build: bool = True, names=("ReservoirPlant",
                                                           "SuperTwistingController")):
-    """The FMUs in ``fmu_dir``, (re)built when stale unless ``build`` is False; each must
-    carry the geometry this installation uses."""
+    """The FMUs ``names`` in ``fmu_dir``, (re)built when stale unless ``build`` is False;
+    each must carry the geometry this installation uses."""
     if build:
-        paths = build_fmus(fmu_dir) if len(names) == 2 else (build_plant_fmu(fmu_dir),)
+        builders = _builders()
+        paths = tuple(builders[n](fmu_dir) for n in names)
     else:
         paths = tuple(Path(fmu_dir) / f"{n}.fmu" for n in names)
         for p in paths:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller_fmu.nominal import output_regions
 from plant_fmu.model import PlantState, ReservoirModel
 from plant_fmu.uncontrolled import history_steps
 
@@ -45,23 +46,25 @@ def _columns(outputs: np.ndarray, t: float, t0: float) -> list[float]:
     return [t - t0, outputs[-4], outputs[-3], outputs[-1]]  # y_R, u_mean, events
 
 
-def spin_up_fmu(plant_fmu: Path, setup: LoopSetup, progress=None) -> SpinUp:
+def start_alone(plant: FmuInstance, t0: float, stop: float | None, parameters: dict):
+    """Initialise a plant instance that runs alone (no controller); returns its output
+    names and the groups of its well inputs and of its outputs."""
+    names = [v.name for v in plant.description.modelVariables if v.causality == "output"]
+    n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
+    plant.setup(t0, stop)
+    plant.set(parameters)
+    plant.enter_initialization()
+    plant.exit_initialization()
+    return names, plant.group([f"Q[{j + 1}]" for j in range(n_wells)]), plant.group(names)
+
+
+def spin_up_fmu(plant_fmu: Path, setup: LoopSetup) -> SpinUp:
     with FmuInstance(plant_fmu, "plant-spin-up") as plant:
-        names = [v.name for v in plant.description.modelVariables if v.causality == "output"]
-        n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
-        q = plant.group([f"Q[{j + 1}]" for j in range(n_wells)])
-        y = plant.group(names)
-        (t_spin, spin_fluxes), (t_after, after_fluxes) = _grids(setup, n_wells)
-        plant.setup(float(t_spin[0]))
-        plant.set(setup.plant_overrides)
-        plant.enter_initialization()
-        plant.exit_initialization()
-        total = len(t_spin) + len(t_after) - 2
+        (t_spin, spin_fluxes), (t_after, after_fluxes) = _grids(setup, output_regions().n)
+        _, q, y = start_alone(plant, float(t_spin[0]), None, setup.plant_overrides)
         for k, Q in enumerate(spin_fluxes):
             q.set(Q)
             plant.step(t_spin[k], t_spin[k + 1] - t_spin[k])
-            if progress and k % 1000 == 0:
-                progress(k + 1, total)
         outputs_t0 = y.get().copy()
         state = plant.get_state_bytes() if setup.scenario.spin_up else None
         baseline = [_columns(outputs_t0, setup.t0, setup.t0)]

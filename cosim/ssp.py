@@ -35,7 +35,6 @@ import numpy as np
 
 from controller_fmu.nominal import output_regions
 from plant_fmu.fmu import INITIAL_STATE_FILE
-from signals_fmu.build import build_signals_fmu
 from signals_fmu.fmu import TABLE_FILE, signal_names
 
 from . import closed_loop
@@ -86,8 +85,8 @@ def _parameters(component, values: dict, variables):
 def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) -> dict:
     """Write the SSP; returns the experiment (start, stop, step) for running it."""
     setup = closed_loop.prepare(scenario)
-    plant_fmu, controller_fmu = locate_fmus(fmu_dir, build)
-    signals_fmu = build_signals_fmu(fmu_dir) if build else Path(fmu_dir) / "ScenarioSignals.fmu"
+    plant_fmu, controller_fmu, signals_fmu = locate_fmus(
+        fmu_dir, build, ("ReservoirPlant", "SuperTwistingController", "ScenarioSignals"))
     spin = spin_up_fmu(plant_fmu, setup)
     m_u = output_regions().m - 1
     start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])

@@ -208,7 +208,7 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
     plot_sweep(out, records, scenario)
     failed = [r for r in records if "error" in r]
     return {"samples": len(records), "computed": len(missing), "failed": len(failed),
-            "wall_time_s": wall, "out": str(out)}
+            "wall_time_s": wall, "out": str(out), "records": records}
 
 
 def write_table(out: Path, records: list[dict]) -> None:
