@@ -31,8 +31,8 @@ from cosim.durations import parse_duration
 from cosim.run import run_closed_loop
 from cosim.scenario import load_scenario
 from cosim.spinup import spin_up_pure
-from plant_fmu.history import RESERVOIR_M3_PER_SURFACE_M3
 from plant_fmu.model import ReservoirModel
+from reservoir.production import RESERVOIR_M3_PER_SURFACE_M3
 
 DAY = 86400.0
 

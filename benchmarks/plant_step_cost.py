@@ -14,7 +14,7 @@ import numpy as np
 from cosim.fmu_instance import FmuInstance
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.model import ReservoirModel
-from plant_fmu.parameters import PlantParameters
+from reservoir.parameters import PlantParameters
 
 DAY = 86400.0
 

@@ -1,7 +1,7 @@
 """Build ``SuperTwistingController.fmu`` with pythonfmu and the complete model description.
 
-The FMU carries the packages controller_fmu, fmi_facade and plant_fmu (the geometry file
-and the discretisation that B0 is built from). The FMU is rebuilt only when the
+The FMU carries the packages controller_fmu, reservoir (the geometry file and the
+discretisation that B0 is built from) and fmi_facade. The FMU is rebuilt only when the
 fingerprint of those sources changes.
 """
 from __future__ import annotations
@@ -10,11 +10,11 @@ from pathlib import Path
 
 import controller_fmu
 import fmi_facade
-import plant_fmu
+import reservoir
 from fmi_facade.build import build_if_stale
 
 MODEL_IDENTIFIER = "SuperTwistingController"
-PACKAGES = [Path(p.__file__).parent for p in (controller_fmu, fmi_facade, plant_fmu)]
+PACKAGES = [Path(p.__file__).parent for p in (controller_fmu, reservoir, fmi_facade)]
 DESCRIPTION = ("Sampled MIMO super-twisting output-feedback controller with demand rows "
                "(induced-seismicity control, eq:Qr)")
 
@@ -24,6 +24,6 @@ def build_controller_fmu(out_dir: str | Path, force: bool = False) -> Path:
     def table():
         from .table import controller_table  # needs the geometry: import only to build
         return controller_table()
-    from .nominal import output_regions
+    from reservoir.regions import output_regions
     return build_if_stale("controller_fmu.fmu", MODEL_IDENTIFIER, table, DESCRIPTION,
                           PACKAGES, out_dir, force, output_regions().digest)

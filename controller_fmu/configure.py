@@ -14,10 +14,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from reservoir.regions import N_R_MAX, OutputRegions, output_regions
+
 from .gains import gains_to_si
 from .law import SuperTwistingLaw
-from .nominal import OutputRegions, check_constants, nominal_B0, output_regions
-from .table import N_R_MAX, controller_table
+from .nominal import check_constants, nominal_B0
+from .table import controller_table
 
 
 def default_parameters() -> dict[str, float]:

@@ -30,11 +30,11 @@ from __future__ import annotations
 import numpy as np
 
 from fmi_facade.slave import TableSlave
+from reservoir.regions import N_R_MAX, output_regions
 
 from .configure import build_law
 from .law import SampledSuperTwisting, tracking_errors
-from .nominal import output_regions
-from .table import N_R_MAX, controller_table
+from .table import controller_table
 
 
 class SuperTwistingController(TableSlave):

@@ -61,8 +61,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fmi_facade.variables import SECONDS_PER_DAY
-from plant_fmu.parameters import MPA, PlantParameters
+from reservoir.parameters import MPA, PlantParameters
+from reservoir.units import SECONDS_PER_DAY
 
 #: pressure unit of the paper's gains and errors [Pa]
 PAPER_PRESSURE_UNIT = MPA

@@ -8,8 +8,8 @@ Depth-averaged form (appendix B): V_ui = h A_ui, with h the reservoir thickness.
 
 with the incidence e_ij = 1 if the support V_j* of well j lies in output region i, else 0.
 B0 is in Pa/m^3, so B0 Q [m^3/s] is a pressure rate in Pa/s. The regions, their areas A_i
-[m^2] and the well supports come from ``plant_fmu.fem.discretize``, the same code and
-geometry file the plant uses. Regions are unions of level-0 triangles, so the areas are
+[m^2] and the well supports come from :func:`reservoir.regions.output_regions`, the
+same code and geometry file the plant uses. Regions are unions of level-0 triangles, so the areas are
 the same at every refinement level.
 
 Checks (each refusal is a ValueError naming the condition):
@@ -25,54 +25,10 @@ The structural checks (W and B0 W̄ of full row rank, l in [-1, 0], positive gai
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
-from plant_fmu.fem import discretize
-from plant_fmu.geometry import DEFAULT_GEOMETRY, load_geometry
-
-
-@dataclass(frozen=True)
-class OutputRegions:
-    """The m = m_u + m_R output regions as the controller needs them."""
-
-    names: tuple[str, ...]
-    #: areas A_i [m^2], the pressure regions first, the seismicity region last
-    area: np.ndarray
-    #: +1 for a pressure row, -1 for the seismicity row (the sign in eq:B01)
-    sign: np.ndarray
-    #: e_ij (m, n): 1 where well j's support lies in region i
-    incidence: np.ndarray
-    well_names: tuple[str, ...]
-    #: sha256 of the geometry file
-    digest: str
-
-    @property
-    def m(self) -> int:
-        return len(self.names)
-
-    @property
-    def n(self) -> int:
-        return len(self.well_names)
-
-
-@lru_cache(maxsize=4)
-def output_regions(path: str | Path = DEFAULT_GEOMETRY) -> OutputRegions:
-    geometry = load_geometry(path)
-    disc = discretize(geometry, 0)
-    m = geometry.n_pressure_regions + 1
-    incidence = np.zeros((m, geometry.n_wells))
-    incidence[disc.well_region, np.arange(geometry.n_wells)] = 1.0
-    sign = np.ones(m)
-    sign[-1] = -1.0
-    names = tuple(r.name for r in geometry.pressure_regions) + (geometry.seismicity_region_name,)
-    area = disc.region_area.copy()
-    for a in (area, sign, incidence):
-        a.flags.writeable = False
-    return OutputRegions(names, area, sign, incidence, geometry.well_names, geometry.digest)
+from reservoir.regions import OutputRegions
 
 
 def nominal_B0(regions: OutputRegions, beta0: float, thickness: float,

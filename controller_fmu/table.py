@@ -27,13 +27,13 @@ from functools import lru_cache
 import numpy as np
 
 from fmi_facade.variables import Var, VariableTable, vector
-from plant_fmu.parameters import PlantParameters
+from reservoir.parameters import PlantParameters
+from reservoir.regions import N_R_MAX, output_regions
 
 from .gains import PAPER_PRESSURE_UNIT, PAPER_TIME_UNIT, PaperGains
-from .nominal import nominal_B0, output_regions
+from .nominal import nominal_B0
 from .weights import optimise_weights, scenario_pattern
 
-N_R_MAX = 2
 #: default bound on the seismicity rate in the wells' supports, for eq:constants [R*]
 R_BOUND_IN_BACKGROUND_RATES = 100.0
 

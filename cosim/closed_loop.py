@@ -12,12 +12,12 @@ from functools import lru_cache
 import numpy as np
 
 from controller_fmu.configure import build_law, default_parameters
-from controller_fmu.nominal import nominal_B0, output_regions
-from controller_fmu.table import N_R_MAX
+from controller_fmu.nominal import nominal_B0
 from controller_fmu.weights import optimise_weights
-from plant_fmu.history import ProductionHistory, load_production
-from plant_fmu.geometry import DEFAULT_GEOMETRY, load_geometry
-from plant_fmu.parameters import PlantParameters
+from reservoir.geometry import DEFAULT_GEOMETRY, load_geometry
+from reservoir.parameters import PlantParameters
+from reservoir.production import ProductionHistory, load_production
+from reservoir.regions import N_R_MAX, output_regions
 
 from . import signals
 from .connections import Connection
@@ -91,7 +91,7 @@ def prepare(scenario: Scenario) -> LoopSetup:
 def check_geometry(scenario: Scenario) -> None:
     """The scenario's geometry file must be the one the package (and so its FMUs) was
     built with: the FMUs carry their geometry, and the geometry fixes the wells, regions
-    and B0 (to use your own, replace plant_fmu/data/groningen.toml and reinstall)."""
+    and B0 (to use your own, replace reservoir/data/groningen.toml and reinstall)."""
     if scenario.geometry is None:
         return
     geometry = load_geometry(scenario.geometry)  # a GeometryError names file and entry

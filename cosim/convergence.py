@@ -15,7 +15,6 @@ which the tests show equal to the FMU co-simulation to 1e-10.
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from . import closed_loop

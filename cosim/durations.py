@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 import re
 
-from fmi_facade.variables import SECONDS_PER_YEAR
+from reservoir.units import SECONDS_PER_YEAR
 
 UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0, "w": 7 * 86400.0,
          "mo": SECONDS_PER_YEAR / 12, "y": SECONDS_PER_YEAR, "yr": SECONDS_PER_YEAR}

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_fmu.history import load_production
-from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, history_steps
+from reservoir.production import OBSERVED_EVENTS, WINDOW, history_steps, load_production
 
 from .fmu_instance import FmuInstance
 from .results import CsvWriter, Trace, atomic_write

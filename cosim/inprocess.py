@@ -13,8 +13,8 @@ import numpy as np
 
 from controller_fmu.configure import build_law
 from controller_fmu.law import SampledSuperTwisting, tracking_errors
-from controller_fmu.table import N_R_MAX
 from plant_fmu.model import ReservoirModel
+from reservoir.regions import N_R_MAX
 
 from .closed_loop import LoopSetup
 from .results import Trace

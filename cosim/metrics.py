@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmi_facade.variables import SECONDS_PER_YEAR
+from reservoir.units import SECONDS_PER_YEAR
 
 MPA = 1e6
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmi_facade.variables import SECONDS_PER_DAY, SECONDS_PER_YEAR
+from reservoir.units import SECONDS_PER_DAY, SECONDS_PER_YEAR
 
 from .results import read_results
 

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from controller_fmu.build import build_controller_fmu
-from controller_fmu.nominal import output_regions
 from fmi_facade.build import fmu_geometry
-from fmi_facade.variables import SECONDS_PER_YEAR
 from plant_fmu.build import build_plant_fmu
-from plant_fmu.geometry import DEFAULT_GEOMETRY
+from reservoir.geometry import DEFAULT_GEOMETRY
+from reservoir.regions import output_regions
+from reservoir.units import SECONDS_PER_YEAR
 
 from . import checkpoint, closed_loop
 from .fmu_instance import FmuInstance

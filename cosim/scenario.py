@@ -19,7 +19,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from plant_fmu.history import date_to_seconds
+from reservoir.production import date_to_seconds
 
 from .durations import parse_duration
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant_fmu.history import RESERVOIR_M3_PER_SURFACE_M3, ProductionHistory
+from reservoir.production import RESERVOIR_M3_PER_SURFACE_M3, ProductionHistory
 
 from .scenario import DemandRow, PressureReference, SeismicityReference
 

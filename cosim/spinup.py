@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller_fmu.nominal import output_regions
 from plant_fmu.model import PlantState, ReservoirModel
-from plant_fmu.uncontrolled import history_steps
+from reservoir.production import history_steps
+from reservoir.regions import output_regions
 
 from .closed_loop import LoopSetup
 from .fmu_instance import FmuInstance

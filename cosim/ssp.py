@@ -33,8 +33,8 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 import fmpy
 import numpy as np
 
-from controller_fmu.nominal import output_regions
 from plant_fmu.fmu import INITIAL_STATE_FILE
+from reservoir.regions import output_regions
 from signals_fmu.fmu import TABLE_FILE, signal_names
 
 from . import closed_loop

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from controller_fmu.nominal import output_regions
-from plant_fmu.parameters import PlantParameters
+from reservoir.parameters import PlantParameters
+from reservoir.regions import output_regions
 
 from .scenario import Scenario, scenario_from_json
 

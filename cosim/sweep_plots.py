@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmi_facade.variables import SECONDS_PER_YEAR
+from reservoir.units import SECONDS_PER_YEAR
 
 from .plots import _pyplot, _save
 

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-SECONDS_PER_YEAR = 365.25 * 86400.0  # Julian year
-SECONDS_PER_DAY = 86400.0
-SECONDS_PER_HOUR = 3600.0
+from reservoir.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 
 
 @dataclass(frozen=True)

@@ -4,11 +4,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import fmi_facade
+import plant_fmu
+import reservoir
 from fmi_facade.build import build_if_stale
 
 from . import fmu as plant_facade
 
-PACKAGES = [Path(plant_facade.__file__).parent, Path(fmi_facade.__file__).parent]
+PACKAGES = [Path(p.__file__).parent for p in (plant_fmu, reservoir, fmi_facade)]
 
 
 def build_plant_fmu(out_dir: str | Path, force: bool = False) -> Path:

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from .geometry import Geometry, load_geometry
+from reservoir.geometry import Geometry, load_geometry
+from reservoir.parameters import PlantParameters
+
 from .model import ReservoirModel
-from .parameters import PlantParameters
 from .uncontrolled import OBSERVED_EVENTS, WINDOW, run_history
 
 

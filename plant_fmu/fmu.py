@@ -14,10 +14,10 @@ import numpy as np
 from fmi_facade import state_blob
 from fmi_facade.slave import TableSlave
 from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
+from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
+from reservoir.parameters import PlantParameters
 
-from .geometry import DEFAULT_GEOMETRY, Geometry
 from .model import PlantState, ReservoirModel, _cached_geometry
-from .parameters import PlantParameters
 
 MODEL_IDENTIFIER = "ReservoirPlant"
 INITIAL_STATE_FILE = "initial_state.bin"

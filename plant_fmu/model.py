@@ -22,12 +22,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from .diffusion import ImplicitDiffusion
-from .fem import Discretization, discretize
-from .geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
-from .parameters import PlantParameters
-from .seismicity import logistic_step
+from reservoir.fem import Discretization, discretize
+from reservoir.geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
+from reservoir.parameters import PlantParameters
 
+from .diffusion import ImplicitDiffusion
+from .seismicity import logistic_step
 
 #: A step shorter than this [s] leaves the state as it is: the pressure changes by less
 #: than its round-off, and u_t = du/dt would be round-off divided by a vanishing dt.

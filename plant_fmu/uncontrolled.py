@@ -10,12 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .history import (RESERVOIR_M3_PER_SURFACE_M3, ProductionHistory, date_to_seconds,
-                      load_production, uniform_well_fluxes)
-from .model import ReservoirModel
+from reservoir.production import (
+    RESERVOIR_M3_PER_SURFACE_M3,
+    WINDOW,
+    ProductionHistory,
+    history_steps,
+    load_production,
+)
 
-OBSERVED_EVENTS = 712  # paper, section 4.1: Dec 1991 to Jan 2023
-WINDOW = (date_to_seconds(1991, 12), date_to_seconds(2023, 1))
+from .model import ReservoirModel
 
 
 @dataclass(frozen=True)
@@ -26,20 +29,6 @@ class HistoryRun:
     def events_between(self, t0: float, t1: float) -> float:
         events = self.outputs[:, -1]
         return float(np.interp(t1, self.t, events) - np.interp(t0, self.t, events))
-
-
-def history_steps(production: ProductionHistory, step: float, stop: float, n_wells: int,
-                  factor: float = RESERVOIR_M3_PER_SURFACE_M3, start: float | None = None):
-    """The grid t_k = start + k H (start defaults to the start of the data), its last step
-    shortened so that it ends exactly at ``stop``, and, per step, the well fluxes that
-    extract exactly the produced volume of [t_k, t_k+1], spread equally over the wells."""
-    start = production.start if start is None else float(start)
-    n = max(1, int(np.ceil((stop - start) / step - 1e-9)))
-    t = start + step * np.arange(n + 1)
-    t[-1] = stop
-    rates = production.mean_reservoir_rate(t[:-1], t[1:], factor)
-    fluxes = (uniform_well_fluxes(rate, n_wells) for rate in rates)
-    return t, fluxes
 
 
 def run_history(model: ReservoirModel, production: ProductionHistory | None = None,

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import controller_fmu
 import fmi_facade
-import plant_fmu
+import reservoir
 
 from . import fmu as signals_facade
 
 PACKAGES = [Path(signals_facade.__file__).parent] + [
-    Path(p.__file__).parent for p in (fmi_facade, controller_fmu, plant_fmu)]
+    Path(p.__file__).parent for p in (reservoir, fmi_facade)]
 
 
 def build_signals_fmu(out_dir: str | Path, force: bool = False) -> Path:

@@ -5,10 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller_fmu.nominal import output_regions
-from controller_fmu.table import N_R_MAX
 from fmi_facade.slave import TableSlave
 from fmi_facade.variables import Var, VariableTable
+from reservoir.regions import N_R_MAX, output_regions
 
 MODEL_IDENTIFIER = "ScenarioSignals"
 TABLE_FILE = "signals.csv"

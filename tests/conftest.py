@@ -42,7 +42,7 @@ position = [15.0, 5.0]
 @pytest.fixture
 def rectangle_geometry(tmp_path):
     """A 20 km x 10 km rectangle: closed-form Neumann eigenfunctions cos(pi x / L)."""
-    from plant_fmu.geometry import load_geometry
+    from reservoir.geometry import load_geometry
 
     def make(edge=2.0):
         path = tmp_path / f"rectangle_{edge}.toml"
@@ -60,7 +60,8 @@ def controller_fmu_path(fmu_dir):
 @pytest.fixture(scope="session")
 def short_scenario():
     """Scenario 1 over one year from a coarse (30-day) spin-up: fast, still the full loop."""
-    from cosim.scenario import load_scenario
     from dataclasses import replace
+
+    from cosim.scenario import load_scenario
     s = load_scenario("scenario-1").with_options(duration=365 * 86400.0)
     return replace(s, spin_up_step=30 * 86400.0, transient=90 * 86400.0)

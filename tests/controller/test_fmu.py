@@ -8,9 +8,9 @@ import os
 import subprocess
 import sys
 
+import fmpy
 import numpy as np
 import pytest
-import fmpy
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
@@ -18,11 +18,13 @@ from fmpy.validation import validate_fmu
 from controller_fmu.build import build_controller_fmu
 from controller_fmu.gains import PaperGains
 from controller_fmu.law import SampledSuperTwisting, SuperTwistingLaw, tracking_errors
-from controller_fmu.nominal import nominal_B0, output_regions
+from controller_fmu.nominal import nominal_B0
 from controller_fmu.table import default_weights
 from controller_fmu.weights import optimise_weights, scenario_pattern
-from fmi_facade.variables import SECONDS_PER_DAY as DAY, SECONDS_PER_YEAR as YR
-from plant_fmu.parameters import PlantParameters
+from fmi_facade.variables import SECONDS_PER_DAY as DAY
+from fmi_facade.variables import SECONDS_PER_YEAR as YR
+from reservoir.parameters import PlantParameters
+from reservoir.regions import output_regions
 
 REGIONS = output_regions()
 PLANT = PlantParameters()

@@ -11,13 +11,20 @@ from hypothesis import strategies as st
 from scipy.optimize import lsq_linear, minimize
 
 from controller_fmu.gains import PaperGains, exponents, gains_to_si
-from controller_fmu.law import SampledSuperTwisting, SuperTwistingLaw, spow, tracking_errors
-from controller_fmu.nominal import check_constants, nominal_B0, output_regions
+from controller_fmu.law import (
+    SampledSuperTwisting,
+    SuperTwistingLaw,
+    spow,
+    tracking_errors,
+)
+from controller_fmu.nominal import check_constants, nominal_B0
 from controller_fmu.saturation import limit_rates
 from controller_fmu.table import default_weights
 from controller_fmu.weights import cost, optimise_weights, scenario_pattern
-from fmi_facade.variables import SECONDS_PER_DAY as DAY, SECONDS_PER_YEAR as YR
-from plant_fmu.parameters import PlantParameters
+from fmi_facade.variables import SECONDS_PER_DAY as DAY
+from fmi_facade.variables import SECONDS_PER_YEAR as YR
+from reservoir.parameters import PlantParameters
+from reservoir.regions import output_regions
 
 REGIONS = output_regions()
 PLANT = PlantParameters()

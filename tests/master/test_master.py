@@ -13,7 +13,7 @@ from cosim.fmu_instance import FmuCallError, FmuInstance
 from cosim.master import Master
 from cosim.results import read_results
 from cosim.run import run_closed_loop
-from fmi_facade.variables import SECONDS_PER_YEAR
+from reservoir.units import SECONDS_PER_YEAR
 
 M_U, N_WELLS = 5, 29
 

@@ -6,7 +6,11 @@ import pytest
 
 from cosim import signals
 from cosim.scenario import DemandRow, PressureReference
-from plant_fmu.history import RESERVOIR_M3_PER_SURFACE_M3, date_to_seconds, load_production
+from reservoir.production import (
+    RESERVOIR_M3_PER_SURFACE_M3,
+    date_to_seconds,
+    load_production,
+)
 
 YEAR = 365.25 * 86400.0
 

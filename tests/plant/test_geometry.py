@@ -5,8 +5,8 @@ import re
 
 import pytest
 
-from plant_fmu.geometry import DEFAULT_GEOMETRY, GeometryError, load_geometry
-from plant_fmu.mesh import build_mesh
+from reservoir.geometry import DEFAULT_GEOMETRY, GeometryError, load_geometry
+from reservoir.mesh import build_mesh
 
 
 def edited(tmp_path, old, new, count=1):

@@ -4,9 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant_fmu.history import load_production, year_to_seconds, RESERVOIR_M3_PER_SURFACE_M3
 from plant_fmu.model import ReservoirModel
-from plant_fmu.uncontrolled import OBSERVED_EVENTS, WINDOW, run_history
+from plant_fmu.uncontrolled import run_history
+from reservoir.production import (
+    OBSERVED_EVENTS,
+    RESERVOIR_M3_PER_SURFACE_M3,
+    WINDOW,
+    load_production,
+    year_to_seconds,
+)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +45,7 @@ def test_pressure_drop_equals_produced_volume(history):
 
 
 def test_production_file_errors_name_the_line(tmp_path):
-    from plant_fmu.history import ProductionFileError
+    from reservoir.production import ProductionFileError
     bad = tmp_path / "bad.csv"
     bad.write_text("year,bcm\n1963,0.4\n1964,abc\n")
     with pytest.raises(ProductionFileError, match="data row 3"):

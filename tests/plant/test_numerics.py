@@ -9,10 +9,10 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import eigh
 from skfem import Basis, ElementTriP1, Functional
 
-from plant_fmu.fem import discretize
 from plant_fmu.model import PlantState, ReservoirModel
-from plant_fmu.parameters import PlantParameters
 from plant_fmu.seismicity import logistic_step
+from reservoir.fem import discretize
+from reservoir.parameters import PlantParameters
 
 YEAR = 365.25 * 86400.0
 
@@ -148,7 +148,7 @@ def test_refinement_keeps_regions_and_supports():
 
 
 def discretize_pair():
-    from plant_fmu.geometry import load_geometry
+    from reservoir.geometry import load_geometry
     g = load_geometry()
     return discretize(g, 0), discretize(g, 2)
 

@@ -10,7 +10,7 @@ import zipfile
 import pytest
 
 from fmi_facade.build import GEOMETRY_ENTRY
-from plant_fmu.geometry import DEFAULT_GEOMETRY
+from reservoir.geometry import DEFAULT_GEOMETRY
 
 BASE = """
 name = "mine"

@@ -9,10 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from fmi_facade.variables import SECONDS_PER_HOUR, SECONDS_PER_YEAR
-
-MPA = 1e6  # Pa
-KM = 1e3  # m
+from .units import KM, MPA, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 
 
 @dataclass(frozen=True)

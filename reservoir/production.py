@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmi_facade.variables import SECONDS_PER_YEAR
+from .units import SECONDS_PER_YEAR
 
 EPOCH_YEAR = 1963
 DEFAULT_PRODUCTION = Path(__file__).parent / "data" / "groningen_production.csv"
@@ -107,6 +107,20 @@ def load_production(path: str | Path = DEFAULT_PRODUCTION) -> ProductionHistory:
     return ProductionHistory(np.array(years, float), np.array(values))
 
 
-def uniform_well_fluxes(total_extraction: float, n_wells: int) -> np.ndarray:
-    """Q_i [m^3/s] that spread an extraction equally over the wells (negative = extraction)."""
-    return np.full(n_wells, -float(total_extraction) / n_wells)
+OBSERVED_EVENTS = 712  # paper, section 4.1: Dec 1991 to Jan 2023
+WINDOW = (date_to_seconds(1991, 12), date_to_seconds(2023, 1))
+
+
+def history_steps(production: ProductionHistory, step: float, stop: float, n_wells: int,
+                  factor: float = RESERVOIR_M3_PER_SURFACE_M3, start: float | None = None):
+    """The grid t_k = start + k H (start defaults to the start of the data), its last step
+    shortened so that it ends exactly at ``stop``, and, per step, the well fluxes that
+    extract exactly the produced volume of [t_k, t_k+1], spread equally over the wells:
+    ``(t, fluxes)`` with ``fluxes`` of shape (len(t) - 1, n_wells)."""
+    start = production.start if start is None else float(start)
+    n = max(1, int(np.ceil((stop - start) / step - 1e-9)))
+    t = start + step * np.arange(n + 1)
+    t[-1] = stop
+    rates = production.mean_reservoir_rate(t[:-1], t[1:], factor)
+    fluxes = np.repeat(-np.asarray(rates, float)[:, None] / n_wells, n_wells, axis=1)
+    return t, fluxes

@@ -11,7 +11,7 @@ Checked here (mesh independent):
   * every pressure region and the seismicity region (the complement) holds at least one
     well (paper, Assumption 4).
 The mesh-level checks (one well per support triangle, non-empty regions) are in
-:mod:`plant_fmu.mesh`.
+:mod:`reservoir.mesh`.
 """
 from __future__ import annotations
 

@@ -1,0 +1,61 @@
+"""The output regions of eq:output as both FMUs see them: names, areas, which well lies in
+which region, and the number of demand-row slots of the FMU interfaces.
+
+The regions, their areas A_i [m^2] and the well supports come from
+:func:`reservoir.fem.discretize` at level 0. Regions are unions of level-0 triangles, so
+the areas are the same at every refinement level.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .fem import discretize
+from .geometry import DEFAULT_GEOMETRY, load_geometry
+
+#: demand-row slots of the controller and signals interfaces (D[1..N_R_MAX]); the
+#: controller's ``n_demand`` says how many a design uses
+N_R_MAX = 2
+
+
+@dataclass(frozen=True)
+class OutputRegions:
+    """The m = m_u + m_R output regions as the controller needs them."""
+
+    names: tuple[str, ...]
+    #: areas A_i [m^2], the pressure regions first, the seismicity region last
+    area: np.ndarray
+    #: +1 for a pressure row, -1 for the seismicity row (the sign in eq:B01)
+    sign: np.ndarray
+    #: e_ij (m, n): 1 where well j's support lies in region i
+    incidence: np.ndarray
+    well_names: tuple[str, ...]
+    #: sha256 of the geometry file
+    digest: str
+
+    @property
+    def m(self) -> int:
+        return len(self.names)
+
+    @property
+    def n(self) -> int:
+        return len(self.well_names)
+
+
+@lru_cache(maxsize=4)
+def output_regions(path: str | Path = DEFAULT_GEOMETRY) -> OutputRegions:
+    geometry = load_geometry(path)
+    disc = discretize(geometry, 0)
+    m = geometry.n_pressure_regions + 1
+    incidence = np.zeros((m, geometry.n_wells))
+    incidence[disc.well_region, np.arange(geometry.n_wells)] = 1.0
+    sign = np.ones(m)
+    sign[-1] = -1.0
+    names = tuple(r.name for r in geometry.pressure_regions) + (geometry.seismicity_region_name,)
+    area = disc.region_area.copy()
+    for a in (area, sign, incidence):
+        a.flags.writeable = False
+    return OutputRegions(names, area, sign, incidence, geometry.well_names, geometry.digest)
