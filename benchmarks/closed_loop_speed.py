@@ -24,14 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.run import build_fmus, run_closed_loop
+from cosim.fmus import build_fmus
+from cosim.simulation import simulate
 from cosim.scenario import load_scenario
 
 DAY, YEAR = 86400.0, 365.25 * 86400.0
 
 
 def loop_time(scenario, engine, fmu_dir, out=None, key="wall_time_loop_s") -> float:
-    return run_closed_loop(scenario, fmu_dir, out, engine=engine)[key]
+    return simulate(scenario, fmus=fmu_dir, engine=engine, record=False).summary[key]
 
 
 def main(argv=None):
@@ -84,7 +85,7 @@ def main(argv=None):
         sf = replace(s.with_options(duration=round(args.finest_years * 365.25) * DAY,
                                     overrides={"plant": {"refinement": float(level)}}),
                      spin_up_step=30 * DAY)
-        summary = run_closed_loop(sf, args.fmus, None, engine="fmu")
+        summary = simulate(sf, fmus=args.fmus, record=False).summary
         print(f"3. scenario-1 at level {level}, {args.finest_years:g} years through the FMUs: "
               f"{summary['wall_time_loop_s']:.1f} s loop + {summary['wall_time_spin_up_s']:.1f} s "
               f"spin-up (30-day steps)")

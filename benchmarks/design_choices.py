@@ -10,7 +10,7 @@ import argparse
 from dataclasses import replace
 
 from cosim.durations import parse_duration
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 from cosim.scenario import ScenarioError, load_scenario
 
 
@@ -46,7 +46,7 @@ def main(argv=None):
     first = None
     for name, s in variants(base):
         try:
-            m = run_closed_loop(s, None, None, engine="inprocess")
+            m = simulate(s, engine="inprocess", record=False).summary
             first = first or m
         except (ScenarioError, FloatingPointError) as exc:
             print(f"{name:38s} refused: {str(exc).split(': ', 2)[-1][:90]}")
@@ -56,7 +56,7 @@ def main(argv=None):
               f"{m['sr_deviation_max_after_transient_events_per_yr']:7.2f} "
               f"{m['sr_deviation_mean_after_transient_events_per_yr']:7.2f} "
               f"{m['events']:7.1f} {m['balance_gap_relative']:6.2f} "
-              f"{m['well_rate_max_m3_per_day'] / 86400:8.2f}", flush=True)
+              f"{m['well_rate_max_m3_per_s']:8.2f}", flush=True)
     print(f"as the paper: uncontrolled plant over the same years "
           f"{first['events_uncontrolled']:.1f} events; no intervention R* t "
           f"{first['events_background']:.1f}")

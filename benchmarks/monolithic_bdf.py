@@ -28,7 +28,7 @@ from controller_fmu.configure import build_law
 from controller_fmu.law import tracking_errors
 from cosim import closed_loop, signals
 from cosim.durations import parse_duration
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 from cosim.scenario import load_scenario
 from cosim.spinup import spin_up_pure
 from plant_fmu.model import ReservoirModel
@@ -49,7 +49,7 @@ def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
     M_lu = splu(d.M.tocsc())
     cK = p.diffusivity * d.K
     source = d.F / (p.compressibility * p.thickness)
-    start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
+    start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     s = setup.scenario
     target = signals.pressure_target(s.pressure, start, closed_loop.reference_demand_volume(setup))
     f = setup.production
@@ -87,15 +87,9 @@ def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
 
 def sampled(scenario, step, engine, fmu_dir):
     """Run the sampled loop, return (times since t0, y_u rows, events at the end, wall)."""
-    kept = []
-
-    def keep(block, columns):
-        cols = [0] + [columns.index(f"plant.y_u[{i + 1}]") for i in range(5)]
-        kept.append(block[:, cols].copy())
-    summary = run_closed_loop(scenario.with_options(step=step), fmu_dir, None, engine=engine,
-                              listeners=[keep])
-    rows = np.vstack(kept)
-    return rows[:, 0], rows[:, 1:], summary["events"], summary["wall_time_loop_s"]
+    r = simulate(scenario, step=step, fmus=fmu_dir, engine=engine)
+    y_u = r.table.columns([f"plant.y_u[{i + 1}]" for i in range(5)])
+    return r.time, y_u, r.summary["events"], r.summary["wall_time_loop_s"]
 
 
 def on_days(t, y, days):

@@ -13,24 +13,17 @@ import argparse
 import numpy as np
 
 from cosim.durations import parse_duration
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 from cosim.scenario import load_scenario
 
 STEPS = {"1d": 86400.0, "6h": 21600.0, "1h": 3600.0}
 
 
 def run(scenario, step):
-    kept = []
-
-    def keep(block, columns):
-        kept.append(block[:, [0] + [columns.index(f"plant.y_u[{i + 1}]") for i in range(5)]]
-                    .copy())
-    m = run_closed_loop(scenario.with_options(step=step), None, None, engine="inprocess",
-                        listeners=[keep])
-    rows = np.vstack(kept)
-    days = 86400.0 * np.arange(int(rows[-1, 0] // 86400.0) + 1)
-    y = np.column_stack([np.interp(days, rows[:, 0], rows[:, 1 + i]) for i in range(5)])
-    return m, y
+    r = simulate(scenario, step=step, engine="inprocess")
+    days = 86400.0 * np.arange(int(r.time[-1] // 86400.0) + 1)
+    y = np.column_stack([np.interp(days, r.time, r[f"plant.y_u[{i + 1}]"]) for i in range(5)])
+    return r.summary, y
 
 
 def main(argv=None):

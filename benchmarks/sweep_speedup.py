@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 from cosim.durations import parse_duration
-from cosim.run import build_fmus, run_closed_loop
+from cosim.fmus import build_fmus
+from cosim.simulation import simulate
 from cosim.scenario import load_scenario
 from cosim.sweep import factors, sample_scenario, sweep
 
@@ -28,7 +29,7 @@ def main(argv=None):
     plain = []
     for i in range(2):  # the same co-simulations, one after the other in this process
         t = time.perf_counter()
-        run_closed_loop(sample_scenario(s, factors(s, 0, i)), args.fmus, None)
+        simulate(sample_scenario(s, factors(s, 0, i)), fmus=args.fmus, record=False)
         plain.append(time.perf_counter() - t)
     per_plain = min(plain)
     walls = {}

@@ -6,6 +6,8 @@ A run with ``--checkpoint-every DURATION`` writes into its output folder:
   * ``checkpoint.bin`` every DURATION of simulated time: both FMU states
     (fmi2SerializeFMUstate), the metrics' accumulators, the step index k and the length
     of ``results.csv.partial`` at k, which was flushed to disk first.
+The :class:`Checkpointer` observer writes them (:mod:`cosim.observers`: its
+``on_state`` comes once every earlier row has reached every observer).
 ``checkpoint.bin`` is written as ``checkpoint.bin.partial`` and renamed, so it is always a
 complete checkpoint; the results file only becomes ``results.csv`` when the run
 completes. Resuming truncates ``results.csv.partial`` to the recorded length and steps
@@ -23,8 +25,10 @@ import numpy as np
 
 from fmi_facade import state_blob
 
+from .observers import CsvObserver, Observer, RunInfo
+
 CHECKPOINT, RUN = "checkpoint.bin", "run.json"
-_KIND, _DIGEST = "cosim-checkpoint", "v1"
+_KIND, _DIGEST = "cosim-checkpoint", "v2"
 
 
 class CheckpointError(ValueError):
@@ -85,3 +89,26 @@ def read_run(out_dir: Path) -> dict:
 def remove(out_dir: Path) -> None:
     for name in (CHECKPOINT, CHECKPOINT + ".partial"):
         (Path(out_dir) / name).unlink(missing_ok=True)
+
+
+class Checkpointer(Observer):
+    """Saves a checkpoint every ``every_s`` of simulated time into ``out_dir``; ``csv`` is
+    the run's results writer, whose length is recorded so that a resume cuts it back."""
+
+    def __init__(self, out_dir: Path, every_s: float, csv: CsvObserver):
+        self.out_dir, self.every_s, self.csv = Path(out_dir), every_s, csv
+
+    def on_start(self, run: RunInfo) -> None:
+        self.run = run
+        self.state_every = max(1, round(self.every_s / run.step))
+        if run.first == 0 and run.baseline is not None:  # a resume reads it back
+            run.baseline.to_csv(self.out_dir / "baseline.csv")
+
+    def on_state(self, k: int, master) -> None:
+        meta, arrays = self.run.checkpoint_state()
+        meta.update(k=k, csv_bytes=self.csv.sync())
+        save(self.out_dir, meta, master.export_state(), arrays)
+
+    def on_end(self, completed: bool) -> None:
+        if completed:
+            remove(self.out_dir)

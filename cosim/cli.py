@@ -1,8 +1,9 @@
 """``cosim``: build the FMUs, run scenarios through them, plot, list, validate, and study
 mesh convergence.
 
-Errors are printed as one line on stderr with a non-zero exit code; ``--debug`` shows the
-traceback instead.
+Exit codes: 0 on success; 1 for an error, printed as one line on stderr naming what was
+wrong (``--debug`` shows the traceback instead); 2 for a command line that argparse
+cannot parse (the Unix convention, with the usage text); 130 on Ctrl-C.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import argparse
 import math
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 DEFAULT_FMU_DIR = Path("fmus")
@@ -45,10 +47,13 @@ def _set_overrides(items: list[str]) -> dict[str, dict[str, float]]:
         if not eq or not dot or section not in ("plant", "controller") or not name:
             raise ValueError(f"--set {item!r}: expected plant.NAME=VALUE or "
                              f"controller.NAME=VALUE")
-        try:
-            number = float(value)
+        try:  # an integer stays one, so that an error repeats what was typed
+            number = int(value)
         except ValueError:
-            number = float("nan")
+            try:
+                number = float(value)
+            except ValueError:
+                number = float("nan")
         if not math.isfinite(number):
             raise ValueError(f"--set {item!r}: {value!r} is not a finite number")
         out.setdefault(section, {})[name] = number
@@ -60,74 +65,103 @@ def load(args):
     from .scenario import load_scenario
     scenario = load_scenario(args.scenario)
     return scenario.with_options(
-        step=parse_duration(args.step) if args.step else None,
-        duration=parse_duration(args.stop) if args.stop else None,
+        step=parse_duration(args.step, "--step") if args.step else None,
+        duration=parse_duration(args.stop, "--stop") if args.stop else None,
         ordering={"gs": "gauss-seidel", "jacobi": "jacobi"}.get(args.ordering, args.ordering),
         record_every=args.record_every, overrides=_set_overrides(args.set))
 
 
-def cmd_build(args) -> int:
-    from signals_fmu.build import build_signals_fmu
+def _say(text: str) -> None:
+    print(f"cosim: {text}", file=sys.stderr, flush=True)
 
-    from .run import build_fmus
-    for path in build_fmus(args.out, force=args.force):
+
+def _fmus_ready(args, names=None) -> None:
+    """Build what is stale before anything runs, and say so: the first build takes
+    seconds, and a silent terminal looks hung."""
+    from .fmus import CLOSED_LOOP, locate_fmus
+    locate_fmus(args.fmus, not args.no_build, names or CLOSED_LOOP, announce=_say)
+
+
+def _cache(args):
+    if getattr(args, "no_cache", False):
+        return None
+    from .cache import SpinUpCache, default_cache_dir
+    return SpinUpCache(default_cache_dir())
+
+
+def _checked(scenario) -> None:
+    """Every scenario error before any FMU is built or loaded."""
+    from . import closed_loop
+    if scenario.kind == "history":
+        closed_loop.check_geometry(scenario)
+    else:
+        closed_loop.prepare(scenario)
+
+
+def cmd_build(args) -> int:
+    from .fmus import build_fmus
+    for path in build_fmus(args.out, force=args.force, announce=_say):
         print(path)
-    print(build_signals_fmu(args.out, force=args.force))
     return 0
 
 
 def cmd_run(args) -> int:
+    from .folder import check_writable, run_into
+    from .observers import ProgressObserver
     scenario = load(args)
-    out = Path(args.out or Path("results") / scenario.name)
-    progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
-    if scenario.kind == "history":
-        if args.checkpoint_every:
-            raise ValueError("--checkpoint-every: only closed-loop scenarios are checkpointed")
-        from .history_run import run_history_fmu
-        summary = run_history_fmu(scenario, args.fmus, out, progress, build=not args.no_build)
-        print(f"{scenario.name}: cumulative events Dec 1991 - Jan 2023: "
-              f"{summary['events_dec1991_jan2023']:.1f} (observed {summary['events_observed']});"
-              f" mean pressure {summary['u_mean_start_MPa']:.1f} -> "
-              f"{summary['u_mean_end_MPa']:.1f} MPa")
-    else:
+    out = check_writable(Path(args.out or Path("results") / scenario.name))
+    every = None
+    if args.checkpoint_every:
         from .durations import parse_duration
-        from .run import run_closed_loop, start_checkpointed
-        every = parse_duration(args.checkpoint_every) if args.checkpoint_every else None
-        if every:
-            start_checkpointed(scenario, out, args.fmus, every, build=not args.no_build)
-        _report(run_closed_loop(scenario, args.fmus, out, progress, checkpoint_every=every,
-                                build=not args.no_build))
-    return _plots(args, out)
+        if scenario.kind == "history":
+            raise ValueError("--checkpoint-every: only closed-loop scenarios are checkpointed")
+        every = parse_duration(args.checkpoint_every, "--checkpoint-every")
+    _checked(scenario)
+    names = ("ReservoirPlant",) if scenario.kind == "history" else None
+    _fmus_ready(args, names)
+    progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
+    result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)], every,
+                      cache=_cache(args))
+    _report(result.summary)
+    return _plots(args, result, out)
 
 
 def cmd_resume(args) -> int:
-    from .run import resume_run
+    from .folder import resume
+    from .observers import ProgressObserver
     out = Path(args.results)
-    _report(resume_run(out, Progress(out.name, not args.quiet and sys.stderr.isatty())))
-    return _plots(args, out)
+    progress = Progress(out.name, not args.quiet and sys.stderr.isatty())
+    result = resume(out, [ProgressObserver(progress)])
+    _report(result.summary)
+    return _plots(args, result, out)
 
 
-def _plots(args, out: Path) -> int:
+def _plots(args, result, out: Path) -> int:
     if not args.no_plots:
-        from .plots import plot_results
-        plot_results(out)
+        result.plot(out)
     print(f"results in {out}/")
     return 0
 
 
-def _report(summary: dict) -> None:
-    print(f"{summary['scenario']}: {summary['steps']} steps of {summary['step_s']:g} s "
-          f"({summary['ordering']}) in {summary['wall_time_loop_s']:.2f} s "
-          f"(+ {summary['wall_time_spin_up_s']:.2f} s spin-up)")
-    print(f"  events {summary['events']:.1f} (uncontrolled {summary['events_uncontrolled']:.1f}"
-          f", no intervention R* t {summary['events_background']:.1f})")
-    if summary["pressure_error_max_after_transient_MPa"] is not None:
+def _report(s: dict) -> None:
+    if s["kind"] == "history":
+        print(f"{s['scenario']}: cumulative events Dec 1991 - Jan 2023: "
+              f"{s['events_dec1991_jan2023']:.1f} (observed {s['events_observed']});"
+              f" mean pressure {s['u_mean_start_MPa']:.1f} -> {s['u_mean_end_MPa']:.1f} MPa")
+        return
+    print(f"{s['scenario']}: {s['steps']} steps of {s['step_s']:g} s ({s['ordering']}) in "
+          f"{s['wall_time_loop_s']:.2f} s (+ {s['wall_time_spin_up_s']:.2f} s spin-up)")
+    print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
+          f"{s['events_uncontrolled']:.1f}; background rate alone, R* t, "
+          f"{s['events_background']:.1f})")
+    if s["pressure_error_max_after_transient_MPa"] is not None:
         print(f"  max pressure error after the transient "
-              f"{summary['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
-              f"max {summary['sr_deviation_max_after_transient_events_per_yr']:.3g}, mean "
-              f"{summary['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
-    print(f"  demand residual max {summary['demand_residual_max_relative']:.2g} (relative);"
-          f" sum Q - sum D over the run {summary['balance_gap_Mm3']:.4g} Mm3")
+              f"{s['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
+              f"max {s['sr_deviation_max_after_transient_events_per_yr']:.3g}, mean "
+              f"{s['sr_deviation_mean_after_transient_events_per_yr']:.3g} events/yr")
+    print(f"  demand residual max {s['demand_residual_max_relative']:.2g} (relative);"
+          f" sum Q - sum D over the run {s['balance_gap_Mm3']:.4g} Mm3; largest |Q| "
+          f"{s['well_rate_max_m3_per_s']:.3g} m3/s")
 
 
 def cmd_ssp(args) -> int:
@@ -135,7 +169,10 @@ def cmd_ssp(args) -> int:
     scenario = load(args)
     if scenario.kind != "closed-loop":
         raise ValueError(f"{scenario.name}: only closed-loop scenarios make an SSP")
-    exp = write_ssp(scenario, Path(args.out), args.fmus, build=not args.no_build)
+    from .fmus import ALL
+    _checked(scenario)
+    _fmus_ready(args, ALL)
+    exp = write_ssp(scenario, Path(args.out), args.fmus, build=False)
     print(f"{args.out}: {scenario.name}, {exp['steps']} steps of {exp['step']:g} s")
     print(f"  run it: ecos simulate --path {args.out} --stopTime {exp['stop']!r} "
           f"--stepSize {exp['step']!r} --parameterSet initialValues")
@@ -148,16 +185,19 @@ def cmd_sweep(args) -> int:
     except ImportError:
         raise ValueError("cosim sweep needs dask.distributed: pip install "
                          "'induced-seismicity-cosim[sweep]'") from None
+    from .folder import check_writable
     from .sweep import summarise, sweep
     scenario = load(args)
     if scenario.kind != "closed-loop":
         raise ValueError(f"{scenario.name}: only closed-loop scenarios are swept")
     if args.samples < 1:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
-    out = Path(args.out or Path("results") / f"{scenario.name}-sweep")
+    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-sweep"))
+    _checked(scenario)
+    _fmus_ready(args)
     progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
     result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
-                   args.workers, progress, build=not args.no_build)
+                   args.workers, progress, build=False)
     s = summarise(result["records"])
     print(f"{scenario.name}: {result['samples']} samples ({result['computed']} computed now "
           f"in {result['wall_time_s']:.1f} s, {result['failed']} failed); proof conditions "
@@ -173,10 +213,18 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .plots import plot_results
-    for path in plot_results(Path(args.results)):
+    from .result import Result
+    folder = Path(args.results)
+    for path in Result.load(folder).plot(folder):
         print(path)
     return 0
+
+
+def cmd_reference(args) -> int:
+    from . import reference
+    return reference.main((["--update"] if args.update else [])
+                          + (["--scenarios"] if args.scenarios else [])
+                          + ["--fmus", str(args.fmus)])
 
 
 def cmd_list(args) -> int:
@@ -194,6 +242,9 @@ def cmd_validate(args) -> int:
     for fmu in args.fmus:
         if not Path(fmu).is_file():
             raise FileNotFoundError(f"{fmu}: no such FMU")
+        if not zipfile.is_zipfile(fmu):
+            raise ValueError(f"{fmu}: not an FMU (an FMU is a zip archive; build ours with "
+                             f"'cosim build')")
         found = validate_fmu(str(fmu))
         for p in found:
             print(f"{fmu}: {p}")
@@ -255,7 +306,7 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="write ReservoirPlant.fmu, SuperTwistingController.fmu "
-                                     "and ScenarioSignals.fmu")
+                                     "and ScenarioSignals.fmu (the three FMUs)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help="folder (default: fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
@@ -267,6 +318,8 @@ def parser() -> argparse.ArgumentParser:
     _fmu_options(r)
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    r.add_argument("--no-cache", action="store_true",
+                   help="spin up again instead of reusing the cached spin-up and baseline")
     r.add_argument("--checkpoint-every", metavar="DURATION",
                    help="write a checkpoint every DURATION of simulated time, e.g. 5y; "
                         "continue an interrupted run with cosim resume")
@@ -304,6 +357,17 @@ def parser() -> argparse.ArgumentParser:
 
     ls = sub.add_parser("list", help="list the built-in scenarios")
     ls.set_defaults(func=cmd_list)
+
+    rf = sub.add_parser("reference", help="compare the built FMUs with their reference "
+                                          "results (the regression guard of each FMU folder)")
+    rf.add_argument("--update", action="store_true",
+                    help="rewrite the reference CSVs from the FMUs as built now (read the "
+                         "diff, and explain it in the commit)")
+    rf.add_argument("--scenarios", action="store_true",
+                    help="also the pinned 31-year summaries of scenario-1 and scenario-2")
+    rf.add_argument("--fmus", type=Path, default=DEFAULT_FMU_DIR,
+                    help="FMU folder, built when missing or stale (default: fmus)")
+    rf.set_defaults(func=cmd_reference)
 
     v = sub.add_parser("validate", help="fmpy validation; exit code = number of problems")
     v.add_argument("fmus", nargs="+", help="FMU files")

@@ -1,7 +1,7 @@
 """The plant-controller loop of a scenario, independent of how it is stepped: parameters
 of both FMUs, the wiring, the communication grid and the external signals.
 
-The FMU master (:mod:`cosim.run`) and the in-process loop (:mod:`cosim.inprocess`) both
+The FMU master (:mod:`cosim.simulation`) and the in-process loop (:mod:`cosim.inprocess`) both
 start from :func:`prepare`, so they run the same law on the same samples.
 """
 from __future__ import annotations
@@ -58,17 +58,21 @@ def prepare(scenario: Scenario) -> LoopSetup:
     known = [f.name for f in fields(PlantParameters)]
     unknown = sorted(set(scenario.plant) - set(known))
     if unknown:
-        raise ScenarioError(f"{scenario.source}: plant.{unknown[0]}: not a parameter of the "
-                            f"plant FMU (known: {', '.join(known)})")
+        raise ScenarioError(f"{scenario.origin('plant.' + unknown[0])}: not a parameter of "
+                            f"the plant FMU (known: {', '.join(known)})")
     try:
         plant_params = PlantParameters(**_plant_kwargs(scenario.plant))
     except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"{scenario.source}: plant: {exc}") from None
+        # PlantParameters names the field first: "diffusivity must be positive, ..."
+        name = str(exc).split()[0]
+        where = scenario.origin(f"plant.{name}") if name in scenario.plant else \
+            f"{scenario.source}: plant"
+        raise ScenarioError(f"{where}: {exc}") from None
     params = default_parameters()
     unknown = sorted(set(scenario.controller) - set(params))
     if unknown:
-        raise ScenarioError(f"{scenario.source}: controller.{unknown[0]}: not a parameter of "
-                            f"the controller FMU")
+        raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: not a parameter "
+                            f"of the controller FMU")
     params.update(scenario.controller)
     W = weights(scenario, params, regions)
     overrides = {"n_demand": float(len(scenario.demand))}

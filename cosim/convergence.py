@@ -18,9 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import closed_loop
-from .inprocess import run_inprocess
-from .results import Trace
-from .run import inprocess_columns
+from .inprocess import inprocess_columns, run_inprocess
+from .observers import Dispatch, RunInfo
 from .scenario import Scenario
 from .spinup import spin_up_pure
 
@@ -34,10 +33,10 @@ def run_level(scenario: Scenario, level: int) -> dict:
     s = scenario.with_options(overrides={"plant": {"refinement": float(level)}})
     setup = closed_loop.prepare(s)
     spin = spin_up_pure(setup, baseline=False)
-    m_u = spin.outputs_t0.size - 4
-    start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
+    y_u0 = spin.y_u0()
+    start = closed_loop.start_conditions(setup, y_u0, spin.outputs_t0["u_mean"])
     external = closed_loop.external_samples(setup, start)
-    columns, _ = inprocess_columns(closed_loop.external_inputs(m_u))
+    columns, units = inprocess_columns(closed_loop.external_inputs(y_u0.size))
     acc = {"u2": [], "s2": [], "y_u": []}
 
     def on_step(k, model, controller):
@@ -47,8 +46,8 @@ def run_level(scenario: Scenario, level: int) -> dict:
         acc["y_u"].append(model.region_pressures())
 
     meshes = []
-    run_inprocess(setup, spin, external, Trace(columns), on_step=on_step,
-                  on_model=meshes.append)
+    no_observers = Dispatch([], RunInfo(columns, units, setup.t0, setup.n_steps, setup.step))
+    run_inprocess(setup, spin, external, no_observers, on_step=on_step, on_model=meshes.append)
 
     def integrate(f):  # trapezoidal rule on the uniform grid
         f = np.asarray(f)

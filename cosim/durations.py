@@ -11,14 +11,16 @@ UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0, "w": 7 * 86400.0,
 _PATTERN = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-z]*)\s*$")
 
 
-def parse_duration(text: str) -> float:
-    """Seconds in ``text``; a bare number is seconds. Raises ValueError with the text."""
+def parse_duration(text: str, option: str | None = None) -> float:
+    """Seconds in ``text``; a bare number is seconds. Raises ValueError naming the text,
+    and ``option`` (what the user typed it into, e.g. ``--step``) when given."""
+    where = f"{option}: " if option else ""
     m = _PATTERN.match(str(text))
     unit = m.group(2) if m else None
     if not m or (unit and unit not in UNITS):
-        raise ValueError(f"invalid duration {text!r}: use a number and one of "
+        raise ValueError(f"{where}invalid duration {text!r}: use a number and one of "
                          f"{', '.join(UNITS)} (e.g. 6h, 1d, 30d, 6mo, 5y)")
     seconds = float(m.group(1)) * UNITS[unit or "s"]
     if not (math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"invalid duration {text!r}: must be positive")
+        raise ValueError(f"{where}invalid duration {text!r}: must be positive")
     return seconds

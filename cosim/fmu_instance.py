@@ -7,39 +7,17 @@ get or set in the stepping loop costs one FMI call and no Python list building.
 """
 from __future__ import annotations
 
-import atexit
-import ctypes
-import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Real,
-    fmi2ValueReference,
-)
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
+                       fmi2ValueReference)
+
+from . import compat
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-_libc = ctypes.CDLL(None)
-_libc.calloc.restype = ctypes.c_void_p
-_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
-_libc.free.argtypes = [ctypes.c_void_p]
-
-
-_EXTRACTED: list[str] = []
-
-
-@atexit.register
-def _remove_extracted() -> None:
-    for folder in _EXTRACTED:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 class FmuCallError(RuntimeError):
@@ -86,17 +64,11 @@ class FmuInstance:
         self.name = instance_name
         self.description = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.description.modelVariables}
-        # A fresh folder for every instance: loading a pythonfmu binary again from the
-        # path of one already freed in this process segfaults at fmi2Instantiate (its
-        # PyState statics survive the dlclose; seen here every time). The folders are
-        # removed at exit, not at close, because the library stays mapped.
-        self.unzip_dir = extract(str(self.path))
-        _EXTRACTED.append(self.unzip_dir)
+        self.unzip_dir = compat.extract_fresh(self.path)
         self.messages: list[str] = []
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        self._callbacks.allocateMemory, self._callbacks.freeMemory = compat.memory_callbacks()
         # Not fmpy.logging.addLoggerProxy: it keeps the logger in one static variable, so
         # with two instances every message reached the last one (seen here). Our FMUs pass
         # the message as a printf format with no arguments ("%" escaped as "%%").
@@ -133,7 +105,7 @@ class FmuInstance:
     def fast(self, function: str):
         """The raw ctypes fmi2 function bound to this instance, with the checks of
         :meth:`call` but without fmpy's per-call wrapper: for the stepping loop."""
-        f = self.fmu._functions[function]
+        f = compat.raw_function(self.fmu, function)
         component, messages = self.fmu.component, self.messages
 
         def call(*args):
@@ -218,10 +190,7 @@ class FmuInstance:
             except Exception:
                 pass
         self.fmu.freeInstance()
-        # pythonfmu put the resources folder on sys.path at instantiate; take it off, or
-        # sys.path (and every later import) grows with each instance
-        resources = str(Path(self.unzip_dir) / "resources")
-        sys.path[:] = [p for p in sys.path if p.rstrip("/") != resources]
+        compat.forget_resources(self.unzip_dir)
 
     def __enter__(self):
         return self

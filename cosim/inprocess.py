@@ -17,13 +17,31 @@ from plant_fmu.model import ReservoirModel
 from reservoir.regions import N_R_MAX
 
 from .closed_loop import LoopSetup
-from .results import Trace
+from .observers import Dispatch
 from .spinup import SpinUp
 
 
-def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, trace: Trace,
+def inprocess_columns(external_names: list[str]) -> tuple[list[str], list[str]]:
+    """The master's columns and units, from the FMUs' variable tables (no FMU loaded)."""
+    from controller_fmu.table import controller_table
+    from plant_fmu.fmu import ReservoirPlant
+    columns, units = ["time"], ["s"]
+    ctrl = controller_table()
+    for instance, table in (("plant", ReservoirPlant.TABLE), ("controller", ctrl)):
+        for v in table.rows:
+            if v.causality == "output" and v.type == "Real":
+                columns.append(f"{instance}.{v.name}")
+                units.append(v.unit)
+    for name in external_names:
+        columns.append(name)
+        units.append(ctrl.rows[ctrl.vr(name.split(".", 1)[1])].unit)
+    return columns, units
+
+
+def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, dispatch: Dispatch,
                   on_step=None, on_model=None) -> None:
-    """``on_step(k, model, controller)`` is called at every t_k, k = 0..n_steps;
+    """Rows go to ``dispatch``'s observers. ``on_step(k, model, controller)`` is called at
+    every t_k, k = 0..n_steps, with the nodal fields the observers' rows do not hold;
     ``on_model(model)`` once, with the plant model."""
     model = ReservoirModel(setup.plant_params)
     if on_model:
@@ -35,7 +53,7 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, trace: T
     gamma10, R0star = p["gamma10"], p["R0star"]
     law = controller.law
     m_u = model.geometry.n_pressure_regions
-    n_r, H = law.n_r, setup.step
+    n_r, H, t0 = law.n_r, setup.step, setup.t0
     d0 = m_u + 1  # first demand column of ``external``
 
     def command(y, ext, first=False):
@@ -46,8 +64,9 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, trace: T
     def record(k, y, out):
         residual = np.zeros(N_R_MAX)
         residual[:n_r] = law.W @ out.Q - controller.demand
-        trace.row()[:] = np.concatenate([[k * H], y, out.Q, controller.sigma, controller.nu,
-                                         residual, external[k]])
+        dispatch.row()[:] = np.concatenate([[k * H], y, out.Q, controller.sigma, controller.nu,
+                                            residual, external[k]])
+        dispatch.emit(k, t0 + k * H)
         if on_step:
             on_step(k, model, controller)
 

@@ -29,8 +29,14 @@ samples at the end of its step, see ``controller_fmu.fmu``):
     widens the error band (measured in the README), and both FMUs here are cheap.
 External inputs (references and demand) are the scenario's samples at t_k+1 in both.
 
-Speed: every exchange is one fmi2GetReal or fmi2SetReal on preallocated ctypes arrays
-(:class:`cosim.fmu_instance.RealGroup`); the rows go to a :class:`cosim.results.Trace`.
+The same master runs the plant alone with the well rates as its external input (the
+spin-up, the uncontrolled baseline and the history scenario), on a :class:`Grid` whose
+last step may be shortened.
+
+Observers (:mod:`cosim.observers`) see every row; :meth:`Master.export_state` and
+:meth:`Master.import_state` move the instances' states in and out (checkpoints, the
+spin-up handed to the scenario's plant). Speed: every exchange is one fmi2GetReal or
+fmi2SetReal on preallocated ctypes arrays (:class:`cosim.fmu_instance.RealGroup`).
 """
 from __future__ import annotations
 
@@ -38,7 +44,7 @@ import numpy as np
 
 from . import connections as wiring
 from .fmu_instance import FmuInstance, RealGroup
-from .results import Trace
+from .observers import Dispatch
 
 
 class _Port:
@@ -66,25 +72,27 @@ class Master:
     """``instances`` in stepping order; ``external`` the inputs the scenario feeds."""
 
     def __init__(self, instances: dict[str, FmuInstance], connections: list[wiring.Connection],
-                 external: list[str], ordering: str = "gauss-seidel"):
+                 external: list[str], ordering: str = "gauss-seidel",
+                 record_external: bool = True):
         if ordering not in ("gauss-seidel", "jacobi"):
             raise ValueError(f"ordering must be gauss-seidel or jacobi, got {ordering!r}")
         variables = {name: inst.variables for name, inst in instances.items()}
         wiring.check(connections, external, variables)
         self.instances, self.ordering, self.external = instances, ordering, list(external)
+        self.record_external = record_external
         inputs = {name: [] for name in instances}
         for target in [c.target for c in connections] + self.external:
             inst, var = wiring.split(target)
             inputs[inst].append(var)
-        self.outputs = {name: [v.name for v in inst.description.modelVariables
+        self.output_names = {name: [v.name for v in inst.description.modelVariables
                                if v.causality == "output" and v.type == "Real"]
                         for name, inst in instances.items()}
-        self.ports = {name: _Port(inst, inputs[name], self.outputs[name])
+        self.ports = {name: _Port(inst, inputs[name], self.output_names[name])
                       for name, inst in instances.items()}
         for c in connections:
             (si, sv), (ti, tv) = wiring.split(c.source), wiring.split(c.target)
             self.ports[ti].sources.append((np.array([inputs[ti].index(tv)]), self.ports[si]
-                                           .outputs.array, np.array([self.outputs[si].index(sv)])))
+                                           .outputs.array, np.array([self.output_names[si].index(sv)])))
         for port in self.ports.values():  # one fancy-index copy per source instance
             port.sources = _merge(port.sources)
         for name in instances:
@@ -96,9 +104,18 @@ class Master:
 
     @property
     def columns(self) -> list[str]:
-        """The trace's columns: time, every output of every instance, the external inputs."""
-        return ["time"] + [f"{n}.{v}" for n, vs in self.outputs.items() for v in vs] \
-            + self.external
+        """The rows' columns: time, every output of every instance, the external inputs
+        (unless ``record_external`` is False)."""
+        return ["time"] + [f"{n}.{v}" for n, vs in self.output_names.items() for v in vs] \
+            + (self.external if self.record_external else [])
+
+    @property
+    def units(self) -> list[str]:
+        out = ["s"]
+        for c in self.columns[1:]:
+            inst, var = wiring.split(c)
+            out.append(self.instances[inst].variables[var].unit or "1")
+        return out
 
     # ----- start-up -------------------------------------------------------------------------
     def initialize(self, t0: float, stop: float, parameters: dict[str, dict[str, float]],
@@ -132,47 +149,55 @@ class Master:
             inst.setup(t0, stop)
         for name, inst in self.instances.items():
             inst.set(parameters.get(name, {}))
-        for name, inst in self.instances.items():
+        for inst in self.instances.values():
             inst.enter_initialization()
             inst.exit_initialization()
-            inst.set_state_bytes(states[name])
+        self.import_state(states)
+
+    def export_state(self) -> dict[str, bytes]:
+        """Every instance's state, serialised (fmi2GetFMUstate + fmi2SerializeFMUstate)."""
+        return {name: inst.get_state_bytes() for name, inst in self.instances.items()}
+
+    def import_state(self, states: dict[str, bytes]) -> None:
+        """Set the instances named in ``states`` to those states and read their outputs."""
+        for name, blob in states.items():
+            self.instances[name].set_state_bytes(blob)
         for port in self.ports.values():
             port.outputs.get()
 
-    def states(self) -> dict[str, bytes]:
-        return {name: inst.get_state_bytes() for name, inst in self.instances.items()}
+    def outputs(self, name: str) -> np.ndarray:
+        """The last outputs read from instance ``name`` (the master's own buffer)."""
+        return self.ports[name].outputs.array
 
     # ----- stepping -------------------------------------------------------------------------
-    def run(self, t0: float, step: float, n_steps: int, external: np.ndarray, trace: Trace,
-            progress=None, first: int = 0, checkpoint=None) -> None:
-        """Steps first+1..n_steps; ``external[k]`` is the scenario's sample at t_k (row 0
-        is the initial point). Row k of the trace is the state at t_k; a run from
-        ``first`` > 0 continues one that has recorded rows 0..first.
-        ``checkpoint = (every, callback)`` calls ``callback(k)`` after row k when k is a
-        multiple of ``every``."""
+    def simulate(self, grid: Grid, external: np.ndarray, dispatch: Dispatch,
+                 first: int = 0) -> None:
+        """Steps first+1..n of ``grid``; ``external[k]`` is fed before the step that ends
+        at t_k (row 0 at initialization). Row k to the observers is the state at t_k; a
+        run from ``first`` > 0 continues one whose rows 0..first were delivered."""
         ports = list(self.ports.values())
-        n_out = [p.outputs.n for p in ports]
         slices, start = [], 1
-        for n in n_out:
-            slices.append(slice(start, start + n))
-            start += n
-        ext_slice = slice(start, start + external.shape[1])
+        for p in ports:
+            slices.append(slice(start, start + p.outputs.n))
+            start += p.outputs.n
+        ext_slice = slice(start, start + external.shape[1]) if self.record_external else None
         arrays = [p.outputs.array for p in ports]
+        times, offsets, steps = grid.lists()
 
         def record(k: int) -> None:
-            row = trace.row()
-            row[0] = k * step
+            row = dispatch.row()
+            row[0] = offsets[k]
             for s, a in zip(slices, arrays):
                 row[s] = a
-            row[ext_slice] = external[k]
+            if ext_slice is not None:
+                row[ext_slice] = external[k]
+            dispatch.emit(k, times[k], self)
 
         if first == 0:
             record(0)
         jacobi = self.ordering == "jacobi"
-        report = max(1, n_steps // 200)
-        every, save = checkpoint or (0, None)
-        for k in range(first, n_steps):
-            t = t0 + k * step
+        for k in range(first, grid.n):
+            t, h = times[k], steps[k]
             ext = external[k + 1]
             if jacobi:
                 for p in ports:
@@ -180,7 +205,7 @@ class Master:
                         p.fill(ext)
                         p.push()
                 for p in ports:
-                    p.instance.step(t, step)
+                    p.instance.step(t, h)
                 for p in ports:
                     p.outputs.get()
             else:
@@ -188,13 +213,37 @@ class Master:
                     if p.inputs is not None:
                         p.fill(ext)
                         p.push()
-                    p.instance.step(t, step)
+                    p.instance.step(t, h)
                     p.outputs.get()
             record(k + 1)
-            if every and (k + 1) % every == 0 and k + 1 < n_steps:
-                save(k + 1)
-            if progress and (k + 1) % report == 0:
-                progress(k + 1, n_steps)
+
+
+class Grid:
+    """Communication points t_k, k = 0..n, and the steps between them.
+
+    ``Grid.uniform(t0, H, n)`` gives t_k = t0 + k H with integer k (never accumulated)
+    and every step exactly H; ``Grid(times)`` any increasing points (the spin-up's last
+    step is shortened to land on the scenario's start)."""
+
+    def __init__(self, times, offsets=None, steps=None):
+        self.times = np.asarray(times, float)
+        self.n = len(self.times) - 1
+        self.offsets = self.times - self.times[0] if offsets is None else offsets
+        self.steps = np.diff(self.times) if steps is None else steps
+
+    @classmethod
+    def uniform(cls, t0: float, step: float, n: int) -> "Grid":
+        k = np.arange(n + 1)
+        return cls(t0 + k * step, k * step, np.full(n, float(step)))
+
+    @property
+    def t0(self) -> float:
+        return float(self.times[0])
+
+    def lists(self):
+        """Python floats: indexing a list is cheaper than a numpy scalar in the loop."""
+        return self.times.tolist(), np.asarray(self.offsets).tolist(), \
+            np.asarray(self.steps).tolist()
 
 
 def _merge(sources):

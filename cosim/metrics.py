@@ -21,20 +21,17 @@ import numpy as np
 
 from reservoir.units import SECONDS_PER_YEAR
 
+from .observers import Observer, RunInfo
+
 MPA = 1e6
 
 
-class LoopMetrics:
-    def __init__(self, column: dict[str, int], m_u: int, n_wells: int, n_r: int, W: np.ndarray,
-                 gamma10: float, R0star: float, transient: float, step: float, t_end: float):
-        c = column
-        self.t = c["time"]
-        self.y_u = [c[f"plant.y_u[{i + 1}]"] for i in range(m_u)]
-        self.r_u = [c[f"controller.r_u[{i + 1}]"] for i in range(m_u)]
-        self.y_R, self.r_R = c["plant.y_R[1]"], c["controller.r_R[1]"]
-        self.Q = [c[f"controller.Q[{j + 1}]"] for j in range(n_wells)]
-        self.D = [c[f"controller.D[{r + 1}]"] for r in range(n_r)]
-        self.events, self.u_mean = c["plant.events"], c["plant.u_mean"]
+class LoopMetrics(Observer):
+    """An observer (:mod:`cosim.observers`) of every row of a closed-loop run."""
+
+    def __init__(self, m_u: int, n_wells: int, n_r: int, W: np.ndarray, gamma10: float,
+                 R0star: float, transient: float, step: float, t_end: float):
+        self.m_u, self.n_wells, self.n_r = m_u, n_wells, n_r
         self.W = np.asarray(W, float).reshape(n_r, n_wells)
         self.sigma_R_scale = 1.0 / (gamma10 * R0star)
         self.transient, self.step, self.t_end = transient, step, t_end
@@ -44,7 +41,17 @@ class LoopMetrics:
                         norm_max=0.0, norm_final_year_max=0.0, R_max=0.0, residual_max=0.0,
                         D_max=0.0, Q_max=0.0, gap=0.0, demand_volume=0.0, demand_sum=0.0)
 
-    def __call__(self, block: np.ndarray) -> None:
+    def on_start(self, run: RunInfo) -> None:
+        c, m_u, n_wells, n_r = run.column, self.m_u, self.n_wells, self.n_r
+        self.t = c["time"]
+        self.y_u = [c[f"plant.y_u[{i + 1}]"] for i in range(m_u)]
+        self.r_u = [c[f"controller.r_u[{i + 1}]"] for i in range(m_u)]
+        self.y_R, self.r_R = c["plant.y_R[1]"], c["controller.r_R[1]"]
+        self.Q = [c[f"controller.Q[{j + 1}]"] for j in range(n_wells)]
+        self.D = [c[f"controller.D[{r + 1}]"] for r in range(n_r)]
+        self.events, self.u_mean = c["plant.events"], c["plant.u_mean"]
+
+    def on_block(self, k0: int, block: np.ndarray) -> None:
         a = self.acc
         if self.first is None:
             self.first = block[0].copy()
@@ -99,7 +106,7 @@ class LoopMetrics:
             "error_norm_max_final_year_MPa": a["norm_final_year_max"] / MPA,
             "demand_residual_max_m3_per_s": a["residual_max"],
             "demand_residual_max_relative": a["residual_max"] / a["D_max"] if a["D_max"] else 0.0,
-            "well_rate_max_m3_per_day": a["Q_max"] * 86400.0,
+            "well_rate_max_m3_per_s": a["Q_max"],
             "demand_volume_Mm3": a["demand_sum"] / 1e6,
             "balance_gap_Mm3": a["gap"] / 1e6,
             "balance_gap_relative": a["gap"] / a["demand_volume"] if a["demand_volume"] else 0.0,

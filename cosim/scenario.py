@@ -96,6 +96,18 @@ class Scenario:
     #: ``cosim sweep``: relative half-width of the uniform range of each uncertain plant
     #: parameter around its value (0.3: from 0.7 to 1.3 times it)
     sweep: dict = field(default_factory=lambda: dict(SWEEP_DEFAULTS))
+    #: (``plant.NAME``, where it was set) for each FMU parameter set outside the file,
+    #: e.g. ("plant.diffusivity", "--set"): errors then name what the user typed
+    overridden: tuple[tuple[str, str], ...] = ()
+
+    def origin(self, key: str) -> str:
+        """Where the parameter ``key`` (``plant.NAME``) comes from, for an error message:
+        ``--set plant.NAME=VALUE`` or ``FILE: plant.NAME``."""
+        section, _, name = key.partition(".")
+        for k, where in self.overridden:
+            if k == key:
+                return f"{where} {key}={getattr(self, section).get(name)!r}"
+        return f"{self.source}: {key}"
 
     @property
     def start(self) -> float:
@@ -110,14 +122,18 @@ class Scenario:
 
     def with_options(self, step: float | None = None, duration: float | None = None,
                      ordering: str | None = None, record_every: int | None = None,
-                     overrides: dict[str, dict] | None = None) -> "Scenario":
-        """The command line's overrides, checked like the file's fields."""
+                     overrides: dict[str, dict] | None = None,
+                     origin: str = "--set") -> "Scenario":
+        """The command line's overrides, checked like the file's fields; ``origin`` names
+        where the parameter overrides were typed (``--set``, ``set=``) in errors."""
         changes = {k: v for k, v in (("step", step), ("duration", duration),
                                      ("ordering", ordering), ("record_every", record_every))
                    if v is not None}
+        marked = dict(self.overridden)
         for section, values in (overrides or {}).items():
             changes[section] = {**getattr(self, section), **values}
-        new = replace(self, **changes)
+            marked.update({f"{section}.{name}": origin for name in values})
+        new = replace(self, **changes, overridden=tuple(marked.items()))
         _check_run_fields(new, "command line")
         return new
 

@@ -6,9 +6,14 @@ from: serialised with fmi2SerializeFMUstate for the FMU master, copied for the i
 loop. The same instance then continues, still uncontrolled, over the scenario's grid up
 to t_end: the baseline "what would have happened without the controller" for the
 cumulative-events plot and summary.
+
+Through the FMU this is the co-simulation master (:class:`cosim.master.Master`) with
+the plant alone and the well rates as its external input, the same loop as the
+closed-loop run.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,73 +25,114 @@ from reservoir.regions import output_regions
 
 from .closed_loop import LoopSetup
 from .fmu_instance import FmuInstance
+from .master import Grid, Master
+from .observers import Dispatch, Observer, RunInfo
+from .table import Table
 
 BASELINE_COLUMNS = ["time", "baseline.y_R[1]", "baseline.u_mean", "baseline.events"]
 BASELINE_UNITS = ["s", "1/s", "Pa", "1"]
+_KEPT = ["y_R[1]", "u_mean", "events"]
 
 
 @dataclass
 class SpinUp:
-    outputs_t0: np.ndarray  # plant outputs at t0 (ReservoirModel.outputs order)
+    #: plant outputs at t0, by name (y_u[1..m_u], y_R[1], u_mean, R_mean, events)
+    outputs_t0: dict[str, float]
     state: bytes | PlantState | None  # None: the plant starts fresh at t0
-    baseline: np.ndarray  # (n_steps + 1, 4) BASELINE_COLUMNS, time since t0
+    baseline: Table  # BASELINE_COLUMNS, time since t0
+    wall_s: float = 0.0
+
+    def y_u0(self) -> np.ndarray:
+        m_u = sum(1 for n in self.outputs_t0 if n.startswith("y_u["))
+        return np.array([self.outputs_t0[f"y_u[{i + 1}]"] for i in range(m_u)])
 
 
-def _grids(setup: LoopSetup, n_wells: int):
+def schedules(setup: LoopSetup, n_wells: int):
+    """The spin-up's and the baseline's grids, each with its well fluxes:
+    ``((t_spin, fluxes), (t_after, fluxes))``, fluxes[k] over [t_k, t_k+1]."""
     p = setup.production
     if setup.scenario.spin_up:
         spin = history_steps(p, setup.scenario.spin_up_step, setup.t0, n_wells)
     else:
-        spin = (np.array([setup.t0]), iter(()))
+        spin = (np.array([setup.t0]), np.zeros((0, n_wells)))
     after = history_steps(p, setup.step, setup.t_end, n_wells, start=setup.t0)
     return spin, after
 
 
-def _columns(outputs: np.ndarray, t: float, t0: float) -> list[float]:
-    return [t - t0, outputs[-4], outputs[-3], outputs[-1]]  # y_R, u_mean, events
+def fed_before_each_step(fluxes: np.ndarray) -> np.ndarray:
+    """The master feeds external[k + 1] before the step [t_k, t_k+1]; row 0 is the
+    initialization's."""
+    first = fluxes[:1] if len(fluxes) else np.zeros((1, fluxes.shape[1]))
+    return np.vstack([first, fluxes])
 
 
-def start_alone(plant: FmuInstance, t0: float, stop: float | None, parameters: dict):
-    """Initialise a plant instance that runs alone (no controller); returns its output
-    names and the groups of its well inputs and of its outputs."""
-    names = [v.name for v in plant.description.modelVariables if v.causality == "output"]
+def plant_alone(plant: FmuInstance) -> Master:
+    """The master over one plant instance, its well rates fed from outside."""
     n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
-    plant.setup(t0, stop)
-    plant.set(parameters)
-    plant.enter_initialization()
-    plant.exit_initialization()
-    return names, plant.group([f"Q[{j + 1}]" for j in range(n_wells)]), plant.group(names)
+    return Master({"plant": plant}, [], [f"plant.Q[{j + 1}]" for j in range(n_wells)],
+                  record_external=False)
 
 
-def spin_up_fmu(plant_fmu: Path, setup: LoopSetup) -> SpinUp:
+class _Baseline(Observer):
+    def on_start(self, run: RunInfo) -> None:
+        self.cols = [0] + [run.column[f"plant.{n}"] for n in _KEPT]
+        self.blocks = []
+
+    def on_block(self, k0: int, rows: np.ndarray) -> None:
+        self.blocks.append(rows[:, self.cols].copy())
+
+    def table(self) -> Table:
+        return Table(BASELINE_COLUMNS, BASELINE_UNITS, np.vstack(self.blocks))
+
+
+def run_plant_alone(master: Master, times: np.ndarray, fluxes: np.ndarray, observers=(),
+                    grid: Grid | None = None) -> None:
+    grid = grid or Grid(times)
+    run = RunInfo(master.columns, master.units, grid.t0, grid.n)
+    dispatch = Dispatch(observers, run)
+    dispatch.start()
+    completed = False
+    try:
+        master.simulate(grid, fed_before_each_step(fluxes), dispatch)
+        completed = True
+    finally:
+        dispatch.end(completed)
+
+
+def spin_up_fmu(plant_fmu: Path, setup: LoopSetup, baseline: bool = True) -> SpinUp:
+    wall = time.perf_counter()
     with FmuInstance(plant_fmu, "plant-spin-up") as plant:
-        (t_spin, spin_fluxes), (t_after, after_fluxes) = _grids(setup, output_regions().n)
-        _, q, y = start_alone(plant, float(t_spin[0]), None, setup.plant_overrides)
-        for k, Q in enumerate(spin_fluxes):
-            q.set(Q)
-            plant.step(t_spin[k], t_spin[k + 1] - t_spin[k])
-        outputs_t0 = y.get().copy()
-        state = plant.get_state_bytes() if setup.scenario.spin_up else None
-        baseline = [_columns(outputs_t0, setup.t0, setup.t0)]
-        for k, Q in enumerate(after_fluxes):
-            q.set(Q)
-            plant.step(t_after[k], t_after[k + 1] - t_after[k])
-            baseline.append(_columns(y.get(), t_after[k + 1], setup.t0))
-    return SpinUp(outputs_t0, state, np.array(baseline))
+        master = plant_alone(plant)
+        (t_spin, f_spin), (t_after, f_after) = schedules(setup, output_regions().n)
+        master.initialize(float(t_spin[0]), None, {"plant": setup.plant_overrides},
+                          fed_before_each_step(f_spin)[0])
+        run_plant_alone(master, t_spin, f_spin)
+        names = master.output_names["plant"]
+        outputs_t0 = dict(zip(names, master.outputs("plant").tolist()))
+        state = master.export_state()["plant"] if setup.scenario.spin_up else None
+        base = _Baseline()
+        if baseline:
+            run_plant_alone(master, t_after, f_after, [base])
+    table = base.table() if baseline else None
+    return SpinUp(outputs_t0, state, table, time.perf_counter() - wall)
 
 
 def spin_up_pure(setup: LoopSetup, baseline: bool = True) -> SpinUp:
     """As :func:`spin_up_fmu` on the pure model; ``baseline=False`` skips the baseline."""
+    wall = time.perf_counter()
     model = ReservoirModel(setup.plant_params)
-    (t_spin, spin_fluxes), (t_after, after_fluxes) = _grids(setup, model.n_wells)
-    if not baseline:
-        after_fluxes = iter(())
-    for k, Q in enumerate(spin_fluxes):
+    names = model.output_names()
+    (t_spin, f_spin), (t_after, f_after) = schedules(setup, model.n_wells)
+    for k, Q in enumerate(f_spin):
         model.step(Q, t_spin[k + 1] - t_spin[k])
-    outputs_t0 = model.outputs()
+    outputs_t0 = dict(zip(names, model.outputs().tolist()))
     state = model.state if setup.scenario.spin_up else None
-    baseline = [_columns(outputs_t0, setup.t0, setup.t0)]
-    for k, Q in enumerate(after_fluxes):
-        model.step(Q, t_after[k + 1] - t_after[k])
-        baseline.append(_columns(model.outputs(), t_after[k + 1], setup.t0))
-    return SpinUp(outputs_t0, state, np.array(baseline))
+    table = None
+    if baseline:
+        keep = [names.index(n) for n in _KEPT]
+        rows = [[0.0] + model.outputs()[keep].tolist()]
+        for k, Q in enumerate(f_after):
+            model.step(Q, t_after[k + 1] - t_after[k])
+            rows.append([t_after[k + 1] - setup.t0] + model.outputs()[keep].tolist())
+        table = Table(BASELINE_COLUMNS, BASELINE_UNITS, np.array(rows))
+    return SpinUp(outputs_t0, state, table, time.perf_counter() - wall)

@@ -38,7 +38,7 @@ from reservoir.regions import output_regions
 from signals_fmu.fmu import TABLE_FILE, signal_names
 
 from . import closed_loop
-from .run import locate_fmus
+from .fmus import locate_fmus
 from .scenario import Scenario
 from .spinup import spin_up_fmu
 
@@ -87,9 +87,9 @@ def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) 
     setup = closed_loop.prepare(scenario)
     plant_fmu, controller_fmu, signals_fmu = locate_fmus(
         fmu_dir, build, ("ReservoirPlant", "SuperTwistingController", "ScenarioSignals"))
-    spin = spin_up_fmu(plant_fmu, setup)
+    spin = spin_up_fmu(plant_fmu, setup, baseline=False)
     m_u = output_regions().m - 1
-    start = closed_loop.start_conditions(setup, spin.outputs_t0[:m_u], spin.outputs_t0[-3])
+    start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     external = closed_loop.external_samples(setup, start)
     # the first row (initialization) holds the samples of t0; then the row at t_k those of
     # t_k+1 (module docstring). The SSP's clock starts at the scenario's start.

@@ -22,6 +22,7 @@ Outputs: ``metrics.csv`` (one row per sample), ``distributions.png`` and
 """
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
@@ -35,6 +36,7 @@ import numpy as np
 from reservoir.parameters import PlantParameters
 from reservoir.regions import output_regions
 
+from .observers import Observer, RunInfo
 from .scenario import Scenario, scenario_from_json
 
 SAMPLES, HEADER = "samples.jsonl", "sweep.json"
@@ -90,10 +92,30 @@ def _fmu_folder(fmus: dict[str, bytes]) -> Path:
     return _FMU_CACHE[key]
 
 
+class _Series(Observer):
+    """The envelope's columns every SERIES_EVERY of simulated time."""
+
+    def on_start(self, run: RunInfo) -> None:
+        self.every = max(1, round(SERIES_EVERY / run.step))
+        m_u = output_regions().m - 1
+        self.cols = [0] + [run.column[f"plant.y_u[{j + 1}]"] for j in range(m_u)] \
+            + [run.column["plant.y_R[1]"], run.column["plant.events"]]
+        self.blocks = []
+
+    def on_block(self, k0: int, rows: np.ndarray) -> None:
+        k = np.arange(k0, k0 + len(rows))
+        self.blocks.append(rows[k % self.every == 0][:, self.cols])
+
+    def rows(self) -> np.ndarray:
+        rows = np.vstack(self.blocks)
+        rows[:, -1] -= rows[0, -1]  # events since the start
+        return rows
+
+
 def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -> dict:
     """One sample, never raising: the metrics and the output series, or the error."""
     from . import closed_loop
-    from .run import run_closed_loop
+    from .simulation import run_closed_loop
     start = time.perf_counter()
     scenario = scenario_from_json(scenario_json)
     f = factors(scenario, seed, i)
@@ -101,20 +123,11 @@ def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -
     try:
         s = sample_scenario(scenario, f)
         out["delta_B_u"], out["delta_B_R"] = delta_B(closed_loop.prepare(s))
-        series = []
-        every = max(1, round(SERIES_EVERY / s.step))
-        m_u = output_regions().m - 1
-
-        def keep(block, columns):
-            k = np.rint(block[:, 0] / s.step).astype(int)
-            cols = [0] + [columns.index(f"plant.y_u[{j + 1}]") for j in range(m_u)] \
-                + [columns.index("plant.y_R[1]"), columns.index("plant.events")]
-            series.append(block[k % every == 0][:, cols])
-        summary = run_closed_loop(s, _fmu_folder(fmus), None, build=False, listeners=[keep])
+        series = _Series()
+        summary = run_closed_loop(s, fmus=_fmu_folder(fmus), build=False,
+                                  observers=[series]).summary
         out.update({k: summary[k] for k in METRICS if k in summary})
-        rows = np.vstack(series)
-        rows[:, -1] -= rows[0, -1]  # events since the start
-        out["series"] = rows.tolist()
+        out["series"] = series.rows().tolist()
         out["conditions_held"] = bool(out["delta_B_u"] < 1 and out["delta_B_R"] < 1)
     except Exception as exc:  # reported, not lost
         out["error"] = f"{type(exc).__name__}: {exc}"
@@ -168,7 +181,7 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
           build: bool = True) -> dict:
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from .run import locate_fmus
+    from .fmus import locate_fmus
     out = Path(out)
     header = {"scenario": scenario.to_json(), "seed": seed}
     _check_header(out, header)
@@ -205,25 +218,32 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
     records = [done[i] for i in sorted(done) if i < samples]
     write_table(out, records)
     from .sweep_plots import plot_sweep
-    plot_sweep(out, records, scenario)
+    plot_sweep(out, records, scenario, METRICS)
     failed = [r for r in records if "error" in r]
     return {"samples": len(records), "computed": len(missing), "failed": len(failed),
             "wall_time_s": wall, "out": str(out), "records": records}
 
 
 def write_table(out: Path, records: list[dict]) -> None:
+    """``metrics.csv``: one row per sample, written with the csv module. Every cell of a
+    numeric column reads back with ``float()`` (empty for a failed sample, ``nan`` for a
+    missing factor); ``conditions_held`` is 1 or 0 (empty when failed); ``error`` is
+    text."""
     names = sorted({k for r in records for k in r.get("factors", {})})
-    lines = [",".join(["sample", "error"] + [f"factor_{n}" for n in names] + list(METRICS)
-                      + ["conditions_held"])]
-    for r in records:
-        error = r.get("error", "").replace(",", ";").replace("\n", " ")
-        values = [str(r["sample"]), error] + [repr(r["factors"].get(n, np.nan)) for n in names]
-        values += [repr(r.get(m)) if r.get(m) is not None else "" for m in METRICS]
-        values.append(str(r.get("conditions_held", "")))
-        lines.append(",".join(values))
+    header = ["sample", "error"] + [f"factor_{n}" for n in names] + list(METRICS) \
+        + ["conditions_held"]
+    number = lambda v: "" if v is None else repr(float(v))
     path = out / "metrics.csv"
     partial = path.with_name(path.name + ".partial")
-    partial.write_text("\n".join(lines) + "\n")
+    with open(partial, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for r in records:
+            held = r.get("conditions_held")
+            w.writerow([r["sample"], " ".join(r.get("error", "").split())]
+                       + [number(r["factors"].get(n, np.nan)) for n in names]
+                       + [number(r.get(m)) for m in METRICS]
+                       + ["" if held is None else int(bool(held))])
     os.replace(partial, path)
 
 

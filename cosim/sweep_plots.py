@@ -10,13 +10,12 @@ from reservoir.units import SECONDS_PER_YEAR
 from .plots import _pyplot, _save
 
 
-def plot_sweep(out: Path, records: list[dict], scenario) -> list[Path]:
-    from .sweep import METRICS
+def plot_sweep(out: Path, records: list[dict], scenario, metrics) -> list[Path]:
     ok = [r for r in records if "error" not in r]
     if not ok:
         return []
     plt = _pyplot()
-    shown = [m for m in METRICS if any(r.get(m) is not None for r in ok)]
+    shown = [m for m in metrics if any(r.get(m) is not None for r in ok)]
     cols = 3
     fig, axes = plt.subplots((len(shown) + cols - 1) // cols, cols, figsize=(11, 8))
     for ax, m in zip(np.ravel(axes), shown):

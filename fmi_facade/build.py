@@ -42,11 +42,18 @@ class {name}(_Facade):
 _SOURCE_SUFFIXES = {".py", ".toml", ".csv", ".c"}
 
 
+def shipped(name: str) -> bool:
+    """Whether a package file goes into an FMU: not the docs (``*.md``) nor the reference
+    results (``*_ref.csv``), which describe an FMU and would only make it stale."""
+    return not (name.endswith(".md") or name.endswith("_ref.csv"))
+
+
 def source_files(packages: list[Path]) -> list[Path]:
     files = []
     for pkg in packages:
         files += [f for f in sorted(Path(pkg).rglob("*"))
-                  if f.suffix in _SOURCE_SUFFIXES and "__pycache__" not in f.parts]
+                  if f.suffix in _SOURCE_SUFFIXES and "__pycache__" not in f.parts
+                  and shipped(f.name)]
     return files
 
 
@@ -89,7 +96,8 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
-                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY):
+                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY) \
+                        or not shipped(item.filename):
                     continue
                 if shim and item.filename == linux:
                     dst.writestr(item, shim[0].read_bytes())  # the patched binary

@@ -127,6 +127,11 @@ class ReservoirModel:
     def mean_rate(self, state: PlantState | None = None) -> float:
         return float(self.disc.mean_weights @ (state or self.state).R)
 
+    def output_names(self) -> list[str]:
+        """The names of :meth:`outputs`, as the FMU declares them."""
+        m_u = self.geometry.n_pressure_regions
+        return [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]", "u_mean", "R_mean", "events"]
+
     def outputs(self, state: PlantState | None = None) -> np.ndarray:
         """[y_u (m_u), y_R, u_mean, R_mean, events], the FMU's output order."""
         s = state or self.state

@@ -1,7 +1,16 @@
 """Shared fixtures: FMUs built once per test session into a temporary folder."""
 from __future__ import annotations
 
+import os
+
 import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    """The CLI keeps spin-ups and library-default FMUs in the user's cache folder; the
+    tests (and the cosim processes they start, which inherit it) use their own."""
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("cache"))
 
 
 @pytest.fixture(scope="session")

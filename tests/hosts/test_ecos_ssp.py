@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.results import read_results
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 from cosim.scenario import load_scenario
 from cosim.ssp import PARAMETER_SET, write_ssp
 
@@ -68,8 +67,8 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
     rows = list(csv.reader(open(tmp_path / f"{name}.csv"), skipinitialspace=True))
     col = {h: i for i, h in enumerate(rows[0])}
     theirs = np.array([[float(x) for x in r] for r in rows[1:]])
-    run_closed_loop(s, fmu_dir, tmp_path / "ours")
-    names, _, ours = read_results(tmp_path / "ours" / "results.csv")
+    r = simulate(s, fmus=fmu_dir)
+    names, ours = r.table.names, r.table.rows
     assert len(theirs) == len(ours) == exp["steps"] + 1
     assert np.allclose(theirs[:, col["time"]], ours[:, 0])
     for instance, variables in VARIABLES.items():

@@ -13,9 +13,10 @@ import time
 import pytest
 
 from cosim.checkpoint import CheckpointError
-from cosim.run import resume_run, run_closed_loop, start_checkpointed
+from cosim.folder import resume, run_into
+from cosim.observers import Observer
 
-WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s")
+WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s", "wall_time_s")
 
 
 def _summary(path):
@@ -29,9 +30,8 @@ def _cosim(*args, **kw):
 
 
 def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path):
-    plain = run_closed_loop(short_scenario, fmu_dir, tmp_path / "plain")
-    start_checkpointed(short_scenario, tmp_path / "ck", fmu_dir, 30 * 86400.0)
-    ck = run_closed_loop(short_scenario, fmu_dir, tmp_path / "ck", checkpoint_every=30 * 86400.0)
+    plain = run_into(short_scenario, tmp_path / "plain", fmu_dir).summary
+    ck = run_into(short_scenario, tmp_path / "ck", fmu_dir, checkpoint_every=30 * 86400.0).summary
     assert (tmp_path / "plain" / "results.csv").read_bytes() == \
         (tmp_path / "ck" / "results.csv").read_bytes()
     for key, value in plain.items():
@@ -42,8 +42,9 @@ def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, seed):
+    # --no-cache: a cached spin-up would let the run end before the kill lands
     args = ["run", "scenario-1", "--stop", "20y", "--checkpoint-every", "2y", "--no-plots",
-            "--quiet", "--fmus", str(fmu_dir)]
+            "--quiet", "--no-cache", "--fmus", str(fmu_dir)]
     reference = _cosim(*args, "--out", str(tmp_path / "ref"))
     assert reference.wait(timeout=600) == 0, reference.stderr.read()
     out = tmp_path / "killed"
@@ -61,6 +62,8 @@ def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, 
         proc.wait(timeout=60)
         kills.append((delay, proc.returncode))
         assert not (out / "results.csv").exists() or proc.returncode == 0
+        if proc.returncode == 0:  # it ended before the kill: nothing left to resume
+            break
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "resume", str(out), "--no-plots",
                         "--quiet"], capture_output=True, text=True, timeout=600)
     if "already complete" in r.stderr:  # the second kill came after the end
@@ -74,15 +77,13 @@ def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, 
 
 def _interrupted_run(short_scenario, fmu_dir, out):
     """A checkpointed run stopped after its first checkpoint, as a kill would leave it."""
-    start_checkpointed(short_scenario, out, fmu_dir, 60 * 86400.0)
-    calls = []
-
-    def stop(block, columns):
-        calls.append(len(block))
-        if (out / "checkpoint.bin").exists():
-            raise KeyboardInterrupt
+    class Stop(Observer):
+        def on_block(self, k0, rows):
+            if (out / "checkpoint.bin").exists():
+                raise KeyboardInterrupt
     with pytest.raises(KeyboardInterrupt):
-        run_closed_loop(short_scenario, fmu_dir, out, checkpoint_every=60 * 86400.0, listeners=[stop])
+        run_into(short_scenario, out, fmu_dir, checkpoint_every=60 * 86400.0,
+                 observers=[Stop()])
     assert (out / "results.csv.partial").exists() and not (out / "results.csv").exists()
 
 
@@ -93,7 +94,7 @@ def test_corrupted_checkpoint_is_refused_naming_the_file(short_scenario, fmu_dir
     blob[len(blob) // 2] ^= 0xFF
     (out / "checkpoint.bin").write_bytes(bytes(blob))
     with pytest.raises(CheckpointError, match="checkpoint.bin: not a usable checkpoint"):
-        resume_run(out)
+        resume(out)
 
 
 def test_resume_refuses_fmus_that_changed(short_scenario, fmu_dir, tmp_path):
@@ -103,7 +104,7 @@ def test_resume_refuses_fmus_that_changed(short_scenario, fmu_dir, tmp_path):
     run["fmu_sha256"][0] = "0" * 64
     (out / "run.json").write_text(json.dumps(run))
     with pytest.raises(CheckpointError, match="FMUs .* changed since the run started"):
-        resume_run(out)
+        resume(out)
 
 
 def test_resume_of_nothing_is_one_clear_error(tmp_path):

@@ -2,20 +2,17 @@
 in-process loop of the same pure classes, on the same samples, to 1e-10."""
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from cosim.results import read_results
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 
 
 def _run(scenario, fmu_dir, out, engine):
-    summary = run_closed_loop(scenario, fmu_dir, out, engine=engine)
-    names, units, rows = read_results(out / "results.csv")
-    return summary, names, units, rows
+    r = simulate(scenario, fmus=fmu_dir, engine=engine)
+    return r.summary, r.table.names, r.table.units, r.table.rows
 
 
 def _assert_equal_runs(a, b):
@@ -57,5 +54,5 @@ def test_restored_spin_up_state_is_the_plant_state_at_t0(short_scenario, fmu_dir
     first = [rows[0, names.index(f"plant.{n}")] for n in
              ["y_u[1]", "y_u[2]", "y_u[3]", "y_u[4]", "y_u[5]", "y_R[1]", "u_mean", "R_mean",
               "events"]]
-    assert first == list(pure.outputs_t0)
-    assert json.loads((tmp_path / "fmu" / "summary.json").read_text())["steps"] == 365
+    assert first == [pure.outputs_t0[n] for n in pure.outputs_t0]
+    assert summary["steps"] == 365

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from cosim import closed_loop
 from cosim.convergence import mesh_convergence
-from cosim.results import read_results
-from cosim.run import run_closed_loop
+from cosim.reference import SCENARIO_RTOL, scenario_deviations
 from cosim.scenario import load_scenario
+from cosim.simulation import simulate
 
 pytestmark = pytest.mark.long
 
@@ -17,16 +18,23 @@ pytestmark = pytest.mark.long
 @pytest.mark.parametrize("name", ["scenario-1", "scenario-2"])
 def test_full_scenario_through_the_fmus(name, fmu_dir, tmp_path):
     s = load_scenario(name)
-    summary = run_closed_loop(s, fmu_dir, tmp_path / "fmu")
-    run_closed_loop(s, fmu_dir, tmp_path / "pure", engine="inprocess")
-    (names, _, a), (_, _, b) = (read_results(tmp_path / d / "results.csv")
-                                for d in ("fmu", "pure"))
+    fmu = simulate(s, fmus=fmu_dir)
+    summary, names, a = fmu.summary, fmu.names, fmu.table.rows
+    b = simulate(s, engine="inprocess").table.rows
     scale = np.maximum(np.abs(b).max(axis=0), 1e-300)
     assert np.max(np.abs(a - b) / scale) <= 1e-10
     assert summary["steps"] == 11323
+    # the regression guard: no theory gives these numbers; `cosim reference --update
+    # --scenarios` regenerates them when a change is meant to move them
+    deviations = scenario_deviations(name, summary)
+    assert max(deviations.values()) <= SCENARIO_RTOL, deviations
     assert summary["demand_residual_max_relative"] <= 1e-12
-    # the controller keeps the seismicity far below the uncontrolled history
-    assert summary["events"] < 0.2 * summary["events_uncontrolled"]
+    # events = int R_mean dt: the plant integrates by the trapezoidal rule over its
+    # sub-steps, which are the daily points here (max_step = H), so the recorded R_mean
+    # reproduces the count to round-off
+    R = fmu["plant.R_mean"]
+    assert summary["events"] == pytest.approx(np.sum(0.5 * (R[1:] + R[:-1])) * s.step,
+                                              rel=1e-9)
     # mass: beta h A (u_mean(T) - u_mean(0)) = int sum Q dt, over 31 years
     setup = closed_loop.prepare(s)
     p = setup.plant_params
@@ -38,31 +46,35 @@ def test_full_scenario_through_the_fmus(name, fmu_dir, tmp_path):
 
 
 def _daily_y_u(scenario, step):
-    kept = []
-
-    def keep(block, columns):
-        kept.append(block[:, [0] + [columns.index(f"plant.y_u[{i + 1}]") for i in range(5)]])
-    run_closed_loop(scenario.with_options(step=step), None, None, engine="inprocess",
-                    listeners=[lambda b, c: keep(b.copy(), c)])
-    rows = np.vstack(kept)
-    days = 86400.0 * np.arange(int(rows[-1, 0] // 86400.0) + 1)
-    return np.column_stack([np.interp(days, rows[:, 0], rows[:, 1 + i]) for i in range(5)])
+    r = simulate(scenario, step=step, engine="inprocess")
+    days = 86400.0 * np.arange(int(r.time[-1] // 86400.0) + 1)
+    return np.column_stack([np.interp(days, r.time, r[f"plant.y_u[{i + 1}]"])
+                            for i in range(5)])
 
 
-def test_sampled_loop_converges_as_the_step_shrinks():
-    """The sampled loop approaches its H -> 0 limit at first order (zero-order hold):
-    the distance to H = 1 h falls about four-fold from H = 1 d to H = 6 h."""
+def test_sampled_loop_converges_at_first_order_in_the_step():
+    """The zero-order hold makes the sampled loop first order in H: with e(H) = C H^p
+    and the H = 1 h run as the reference, d(H) = C (H^p - (1 h)^p), and the ratio
+    d(1 d) / d(12 h) = (24^p - 1) / (12^p - 1) gives p. p = 1 is the theory; the band
+    +-0.25 allows the pre-asymptotic range of a discontinuous law (measured 0.95)."""
     s = load_scenario("scenario-1").with_options(duration=5 * 365 * 86400.0)
     fine = _daily_y_u(s, 3600.0)
-    d_day = np.abs(_daily_y_u(s, 86400.0) - fine).max()
-    d_6h = np.abs(_daily_y_u(s, 21600.0) - fine).max()
-    assert 2.5 < d_day / d_6h < 8.0
+    ratio = np.abs(_daily_y_u(s, 86400.0) - fine).max() \
+        / np.abs(_daily_y_u(s, 43200.0) - fine).max()
+    p = brentq(lambda p: (24.0**p - 1) / (12.0**p - 1) - ratio, 0.05, 4.0)
+    assert p == pytest.approx(1.0, abs=0.25), (ratio, p)
 
 
-def test_mesh_refinement_converges():
+def test_closed_loop_mesh_refinement_converges_at_the_p1_rate():
+    """P1 elements converge at O(h^2) in L^2 (the region averages are L^2 functionals).
+    Against level 3 as the reference, the distance of the pressure outputs falls from
+    level 0 to level 2 (h / 4) at a mean order log2(d0 / d2) / 2 within 0.5 of 2; the
+    reference's own error (1/16 of level 2's at order 2) biases it by less than that
+    (measured 2.1). The L^2 norm of u over the run agrees to 1e-4 on every level."""
     s = load_scenario("scenario-1").with_options(duration=365 * 86400.0)
-    rows, table = mesh_convergence(s, [0, 1, 2])
+    rows, _ = mesh_convergence(s, [0, 1, 2, 3])
     d = [np.abs(r["y_u"] - rows[-1]["y_u"]).max() for r in rows[:-1]]
-    assert d[1] < d[0]
-    assert rows[0]["u"] / rows[-1]["u"] == pytest.approx(1.0, abs=1e-3)
-    assert "order" in table
+    assert d[0] > d[1] > d[2] > 0
+    assert np.log2(d[0] / d[2]) / 2 == pytest.approx(2.0, abs=0.5), d
+    for r in rows:
+        assert r["u"] / rows[-1]["u"] == pytest.approx(1.0, abs=1e-4)

@@ -11,8 +11,7 @@ from cosim import closed_loop
 from cosim.connections import Connection, WiringError
 from cosim.fmu_instance import FmuCallError, FmuInstance
 from cosim.master import Master
-from cosim.results import read_results
-from cosim.run import run_closed_loop
+from cosim.simulation import simulate
 from reservoir.units import SECONDS_PER_YEAR
 
 M_U, N_WELLS = 5, 29
@@ -39,11 +38,10 @@ def test_wiring_errors_name_the_problem(instances, bad, message):
 
 
 def _rows(scenario, fmu_dir, out):
-    summary = run_closed_loop(scenario, fmu_dir, out)
-    names, units, rows = read_results(out / "results.csv")
-    col = {n: i for i, n in enumerate(names)}
-    pick = lambda prefix, n: rows[:, [col[f"{prefix}[{i + 1}]"] for i in range(n)]]
-    return summary, col, rows, pick
+    r = simulate(scenario, fmus=fmu_dir)
+    rows, col = r.table.rows, r.table.index
+    pick = lambda prefix, n: r.table.columns([f"{prefix}[{i + 1}]" for i in range(n)])
+    return r.summary, col, rows, pick
 
 
 def test_gauss_seidel_measures_at_the_new_point_and_jacobi_one_step_late(short_scenario, fmu_dir,
@@ -87,15 +85,53 @@ def test_record_every_keeps_the_grid_and_the_last_point(short_scenario, fmu_dir,
     assert np.array_equal(rows[:, 0], H * np.array(expected))
 
 
-def test_trace_memory_does_not_grow_with_the_run():
-    from cosim.results import Trace
-    trace = Trace(["time", "x"], chunk=64)
-    seen = []
-    trace.listeners.append(lambda block: seen.append(len(block)))
-    for k in range(10_000):
-        trace.row()[:] = (k, 2.0 * k)
-    trace.flush(final=True)
-    assert trace.buffer.shape == (64, 2) and sum(seen) == 10_000
+def test_observers_get_every_row_once_in_bounded_memory():
+    """Rows reach step observers one by one and block observers in chunks of a fixed
+    size: the buffer does not grow with the run, and no row is lost or repeated."""
+    from cosim.observers import Dispatch, Observer, RunInfo
+
+    class Both(Observer):
+        steps, blocks = [], []
+
+        def on_step(self, k, t, row):
+            self.steps.append((k, t, row[1]))
+
+        def on_block(self, k0, rows):
+            self.blocks.append((k0, rows[:, 1].copy()))
+    both = Both()
+    n = 10_000
+    d = Dispatch([both], RunInfo(["time", "x"], ["s", "1"], 5.0, n), chunk=64)
+    d.start()
+    for k in range(n + 1):
+        d.row()[:] = (k, 2.0 * k)
+        d.emit(k, 5.0 + k)
+    d.end(completed=True)
+    assert d.buffer.shape == (64, 2)
+    assert [s[0] for s in both.steps] == list(range(n + 1))
+    assert all(t == 5.0 + k and x == 2.0 * k for k, t, x in both.steps)
+    assert [k0 for k0, _ in both.blocks] == list(range(0, n + 1, 64))
+    assert np.array_equal(np.concatenate([x for _, x in both.blocks]), 2.0 * np.arange(n + 1))
+
+
+def test_state_observer_sees_every_row_before_its_state_call():
+    from cosim.observers import Dispatch, Observer, RunInfo
+
+    class Saver(Observer):
+        state_every = 7
+        seen, calls = 0, []
+
+        def on_block(self, k0, rows):
+            self.seen = k0 + len(rows)
+
+        def on_state(self, k, master):
+            self.calls.append((k, self.seen))
+    s = Saver()
+    d = Dispatch([s], RunInfo(["time"], ["s"], 0.0, 30), chunk=5)
+    d.start()
+    for k in range(31):
+        d.emit(k, float(k))
+    d.end(completed=True)
+    assert s.calls == [(7, 8), (14, 15), (21, 22), (28, 29)]
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
@@ -105,20 +141,20 @@ def test_a_failing_step_stops_the_run_and_leaves_no_results(short_scenario, fmu_
     from cosim.scenario import DemandRow
     s = replace(short_scenario, demand=(DemandRow("constant", value=1e300),),
                 pressure=replace(short_scenario.pressure, target="initial-mean"))
+    from cosim.folder import run_into
     with pytest.raises(FmuCallError, match="non-finite"):
-        run_closed_loop(s, fmu_dir, tmp_path)
+        run_into(s, tmp_path, fmu_dir)
     assert not (tmp_path / "results.csv").exists()
     assert not (tmp_path / "results.csv.partial").exists()
 
 
 def test_short_history_matches_the_pure_model(fmu_dir, tmp_path):
-    from cosim.history_run import run_history_fmu
     from cosim.scenario import load_scenario
     from plant_fmu.model import ReservoirModel
     from plant_fmu.uncontrolled import run_history
     s = load_scenario("history").with_options(duration=3 * SECONDS_PER_YEAR, step=10 * 86400.0)
-    summary = run_history_fmu(s, fmu_dir, tmp_path)
-    names, _, rows = read_results(tmp_path / "results.csv")
+    r = simulate(s, fmus=fmu_dir)
+    summary, rows = r.summary, r.table.rows
     pure = run_history(ReservoirModel(), step=10 * 86400.0, stop=s.start + rows[-1, 0])
     assert rows[-1, 1:] == pytest.approx(list(pure.outputs[-1]), rel=1e-12)
     assert summary["steps"] == len(rows) - 1

@@ -6,7 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.run import run_closed_loop
+from cosim.observers import Observer
+from cosim.simulation import run_closed_loop
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.long
@@ -22,9 +23,10 @@ def test_rss_is_flat_over_100k_steps(fmu_dir):
     s = replace(s, spin_up=False)
     samples = []
 
-    def probe(block, columns):  # every chunk of 2048 steps
-        samples.append((block[-1, 0] / 3600.0, _rss_bytes()))
-    summary = run_closed_loop(s, fmu_dir, None, listeners=[probe])
+    class Probe(Observer):
+        def on_block(self, k0, rows):  # every chunk of 2048 steps
+            samples.append((rows[-1, 0] / 3600.0, _rss_bytes()))
+    summary = run_closed_loop(s, fmus=fmu_dir, observers=[Probe()], record=False).summary
     assert summary["steps"] == 100_000
     steps, rss = np.array(samples).T
     half = steps >= steps[-1] / 2

@@ -1,0 +1,96 @@
+"""A cache of spin-ups and baselines, which the caller passes in.
+
+The spin-up (1963 to the scenario's start) and the uncontrolled baseline are the same
+for every run with the same plant, production history, grid and FMU, yet cost about as
+much as the closed loop. :class:`SpinUpCache` keeps them in a folder, one file per key.
+The key is the sha256 of everything they depend on: the engine and the plant FMU's
+sha256 (the in-process model's source fingerprint otherwise), every plant parameter,
+the geometry digest, the production data, the spin-up flag and step, t0, H and n.
+A hit returns bitwise what a fresh spin-up would (a test asserts it): the state is the
+FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
+
+``cosim.simulate(..., cache=SpinUpCache(folder))``; the command line uses a folder in
+the user's cache directory (``--no-cache`` turns it off). Files are written atomically
+(``.partial`` then rename); an unreadable entry is a miss, never an error.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from fmi_facade import state_blob
+from plant_fmu.model import PlantState
+
+from .spinup import BASELINE_COLUMNS, BASELINE_UNITS, SpinUp
+from .table import Table
+
+_KIND, _VERSION = "cosim-spin-up", "v1"
+
+
+def spin_up_key(setup, engine: str, plant_fmu: Path | None) -> str:
+    s, p = setup.scenario, setup.production
+    if plant_fmu is not None:
+        source = hashlib.sha256(Path(plant_fmu).read_bytes()).hexdigest()
+    else:
+        from fmi_facade.build import fingerprint
+        from plant_fmu.build import PACKAGES
+        source = fingerprint(PACKAGES, extra="inprocess")
+    from reservoir.regions import output_regions
+    key = {"engine": engine, "source": source, "plant": asdict(setup.plant_params),
+           "geometry": output_regions().digest,
+           "production": hashlib.sha256(np.asarray(p.years).tobytes()
+                                        + np.asarray(p.bcm_per_year).tobytes()).hexdigest(),
+           "spin_up": s.spin_up, "spin_up_step": s.spin_up_step, "t0": setup.t0,
+           "step": setup.step, "n_steps": setup.n_steps}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+class SpinUpCache:
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self.hits = self.misses = 0
+
+    def _path(self, key: str) -> Path:
+        return self.folder / f"{key}.spinup"
+
+    def get(self, key: str) -> SpinUp | None:
+        try:
+            items = state_blob.decode(self._path(key).read_bytes(), _KIND, _VERSION)
+            meta = json.loads(items["meta"].tobytes())
+        except (OSError, ValueError, KeyError):
+            self.misses += 1
+            return None
+        state = None
+        if meta["state"] == "bytes":
+            state = items["state"].tobytes()
+        elif meta["state"] == "model":
+            state = PlantState(items["u"].copy(), items["R"].copy(), meta["events"])
+        baseline = Table(BASELINE_COLUMNS, BASELINE_UNITS, items["baseline"].copy())
+        self.hits += 1
+        return SpinUp(meta["outputs_t0"], state, baseline, 0.0)
+
+    def put(self, key: str, spin: SpinUp) -> None:
+        meta = {"outputs_t0": spin.outputs_t0, "state": "none"}
+        items = {"baseline": spin.baseline.rows}
+        if isinstance(spin.state, bytes):
+            meta["state"] = "bytes"
+            items["state"] = np.frombuffer(spin.state, np.uint8)
+        elif isinstance(spin.state, PlantState):
+            meta.update(state="model", events=spin.state.events)
+            items.update(u=spin.state.u, R=spin.state.R)
+        items["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self._path(key)
+        partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+        partial.write_bytes(state_blob.encode(_KIND, _VERSION, items))
+        os.replace(partial, path)
+
+
+def default_cache_dir() -> Path:
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "induced-seismicity-cosim" / "spin-up"

@@ -1,0 +1,84 @@
+"""Where the FMUs come from: build them when missing or stale, find them, check that they
+carry the installed geometry.
+
+``cosim build`` and :func:`cosim.simulate` both use :func:`locate_fmus`. An FMU is
+rebuilt only when the fingerprint of its sources changes (:mod:`fmi_facade.build`).
+The library's default folder is a per-user cache (:func:`default_fmu_dir`), so a script
+that calls ``cosim.simulate()`` leaves nothing in its working folder; the command line
+uses ``fmus/`` beside the user's results, as before.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from fmi_facade.build import fmu_geometry
+from reservoir.geometry import DEFAULT_GEOMETRY
+from reservoir.regions import output_regions
+
+CLOSED_LOOP = ("ReservoirPlant", "SuperTwistingController")
+ALL = CLOSED_LOOP + ("ScenarioSignals",)
+
+
+def default_fmu_dir() -> Path:
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "induced-seismicity-cosim" / "fmus"
+
+
+def builders() -> dict:
+    from controller_fmu.build import build_controller_fmu
+    from plant_fmu.build import build_plant_fmu
+    from signals_fmu.build import build_signals_fmu
+    return {"ReservoirPlant": build_plant_fmu, "SuperTwistingController": build_controller_fmu,
+            "ScenarioSignals": build_signals_fmu}
+
+
+def stale(fmu_dir: Path, names=ALL) -> list[str]:
+    """The FMUs of ``names`` that a build would (re)write: missing, or their sources
+    changed since."""
+    import controller_fmu.build as c
+    import plant_fmu.build as p
+    import signals_fmu.build as s
+    from fmi_facade.build import fingerprint, fmu_fingerprint
+    packages = {"ReservoirPlant": p.PACKAGES, "SuperTwistingController": c.PACKAGES,
+                "ScenarioSignals": s.PACKAGES}
+    return [n for n in names if fmu_fingerprint(Path(fmu_dir) / f"{n}.fmu")
+            != fingerprint(packages[n], extra=n)]
+
+
+def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None) -> list[Path]:
+    """Build what is stale; ``announce(text)`` hears what is built and how long it took."""
+    todo = list(names) if force else stale(fmu_dir, names)
+    if todo and announce:
+        announce(f"building {', '.join(n + '.fmu' for n in todo)} in {fmu_dir} "
+                 f"(once, and after the sources change) ...")
+    wall = time.perf_counter()
+    b = builders()
+    paths = [b[n](fmu_dir, force=force) for n in names]
+    if todo and announce:
+        announce(f"built in {time.perf_counter() - wall:.1f} s")
+    return paths
+
+
+def locate_fmus(fmu_dir: Path | None = None, build: bool = True, names=CLOSED_LOOP,
+                announce=None):
+    """The FMUs ``names`` in ``fmu_dir`` (default :func:`default_fmu_dir`), (re)built when
+    stale unless ``build`` is False; each must carry the geometry this installation uses."""
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
+    if build:
+        paths = tuple(build_fmus(fmu_dir, names=names, announce=announce))
+    else:
+        paths = tuple(fmu_dir / f"{n}.fmu" for n in names)
+        for p in paths:
+            if not p.is_file():
+                raise FileNotFoundError(f"{p}: no such FMU (run 'cosim build --out "
+                                        f"{fmu_dir}')")
+    installed = output_regions().digest
+    for p in paths:
+        built_for = fmu_geometry(p)
+        if built_for != installed:
+            raise ValueError(f"{p}: built for geometry sha256 {str(built_for)[:12]}, not the "
+                             f"installed {DEFAULT_GEOMETRY.name} (sha256 {installed[:12]}); "
+                             f"rebuild it with 'cosim build --out {Path(p).parent}'")
+    return paths

@@ -1,0 +1,80 @@
+"""What :func:`cosim.simulate` returns: the recorded columns with their units, the
+uncontrolled baseline, the summary, and the scenario as run.
+
+    r = cosim.simulate("scenario-1")
+    r["plant.y_u[1]"]          # Pa, one value per recorded communication point
+    r.time, r.years            # s since the start; decimal years on the data's calendar
+    r.summary["events"]        # whole-reservoir events over the run
+    r.plot("out/")             # the PNG figures
+    r.save("out/")             # results.csv, baseline.csv, summary.json
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reservoir.production import EPOCH_YEAR
+from reservoir.units import SECONDS_PER_YEAR
+
+from .scenario import Scenario
+from .table import Table, atomic_write
+
+
+@dataclass
+class Result:
+    table: Table  # the recorded rows: time [s since the start], then instance.variable
+    summary: dict
+    scenario: Scenario | None = None  # None when read back from a folder
+    baseline: Table | None = None  # closed loop: the uncontrolled plant over the same grid
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.table[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.table
+
+    @property
+    def names(self) -> list[str]:
+        return self.table.names
+
+    def unit(self, name: str) -> str:
+        return self.table.unit(name)
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.table["time"]
+
+    @property
+    def years(self) -> np.ndarray:
+        return EPOCH_YEAR + (self.summary["start_time_s"] + self.time) / SECONDS_PER_YEAR
+
+    def plot(self, out_dir: Path) -> list[Path]:
+        from .plots import plot_result
+        return plot_result(self, Path(out_dir))
+
+    def save(self, out_dir: Path, results: bool = True) -> Path:
+        """Write ``results.csv`` (unless ``results`` is False, e.g. when an observer
+        already streamed it), ``baseline.csv`` and ``summary.json``."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if results:
+            self.table.to_csv(out_dir / "results.csv")
+        if self.baseline is not None:
+            self.baseline.to_csv(out_dir / "baseline.csv")
+        atomic_write(out_dir / "summary.json", json.dumps(self.summary, indent=2) + "\n")
+        return out_dir
+
+    @classmethod
+    def load(cls, out_dir: Path) -> "Result":
+        out_dir = Path(out_dir)
+        try:
+            summary = json.loads((out_dir / "summary.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{out_dir / 'summary.json'}: cannot read a run summary "
+                             f"({exc})") from None
+        baseline = out_dir / "baseline.csv"
+        return cls(Table.from_csv(out_dir / "results.csv"), summary, None,
+                   Table.from_csv(baseline) if baseline.exists() else None)

@@ -1,0 +1,281 @@
+"""``cosim.simulate()``: a scenario in, a :class:`~cosim.result.Result` out.
+
+    import cosim
+    r = cosim.simulate("scenario-1", set={"plant.compressibility": 1.2 * 5.7e-10})
+    print(r.summary["events"], r["plant.y_u[1]"][-1])
+
+Keyword arguments, after FMPy's ``simulate_fmu``:
+  * ``scenario``: a built-in name (``cosim list``), a TOML file or a :class:`Scenario`;
+  * ``engine``: ``"fmu"`` (the two FMUs through the fmpy master) or ``"inprocess"``
+    (the same pure classes with no FMI in between: the reference the FMUs are tested
+    against);
+  * ``step``, ``stop`` [s or a duration string such as ``"6h"``, ``"5y"``], ``ordering``,
+    ``record_every``: the scenario's fields, overridden;
+  * ``set``: FMU parameters, ``{"plant.diffusivity": 0.01, "controller.l": -0.5}``;
+  * ``observers``: :mod:`cosim.observers` objects that see every row (the one extension
+    point: progress, files, checkpoints, your own metrics);
+  * ``cache``: a :class:`cosim.cache.SpinUpCache` that keeps spin-ups and baselines;
+  * ``fmus``, ``build``: the FMU folder (default: a per-user cache folder,
+    :func:`cosim.fmus.default_fmu_dir`) and whether stale FMUs are rebuilt there;
+  * ``record=False`` keeps no rows in the result (only the summary): for long runs
+    whose rows the observers already take.
+
+It writes no result files: what to keep is the caller's choice (``Result.save``, or a
+:class:`cosim.observers.CsvObserver` that streams the rows). The only files it touches
+are the FMUs it builds and the cache it is given.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from reservoir.production import OBSERVED_EVENTS, WINDOW, history_steps, load_production
+from reservoir.regions import output_regions
+from reservoir.units import SECONDS_PER_YEAR
+
+from . import closed_loop
+from .durations import parse_duration
+from .fmu_instance import FmuInstance
+from .fmus import locate_fmus
+from .inprocess import inprocess_columns, run_inprocess
+from .master import Grid, Master
+from .metrics import LoopMetrics
+from .observers import Dispatch, Observer, Recorder, RunInfo
+from .result import Result
+from .scenario import Scenario, ScenarioError, load_scenario
+from .spinup import SpinUp, fed_before_each_step, plant_alone, run_plant_alone, spin_up_fmu, \
+    spin_up_pure
+from .table import Table
+
+ENGINES = ("fmu", "inprocess")
+
+
+def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "fmu",
+             step: float | str | None = None, stop: float | str | None = None,
+             ordering: str | None = None, record_every: int | None = None,
+             set: dict | None = None, observers=(), cache=None,
+             fmus: str | Path | None = None, build: bool = True, record: bool = True) -> Result:
+    s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
+                      record_every=record_every, set=set)
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if s.kind == "history":
+        if engine != "fmu":
+            raise ValueError("the history scenario runs through the plant FMU only "
+                             "(engine='fmu'); plant_fmu.uncontrolled.run_history is its "
+                             "pure-model twin")
+        return run_history(s, fmus, observers, build)
+    return run_closed_loop(s, engine=engine, fmus=fmus, observers=observers, cache=cache,
+                           build=build, record=record)
+
+
+def scenario_with(scenario, step=None, stop=None, ordering=None, record_every=None,
+                  set=None) -> Scenario:
+    """The scenario with the keyword overrides applied and checked."""
+    s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    seconds = lambda v, what: parse_duration(v, what) if isinstance(v, str) else \
+        (None if v is None else float(v))
+    overrides: dict[str, dict] = {}
+    for key, value in (set or {}).items():
+        section, dot, name = str(key).partition(".")
+        if section not in ("plant", "controller") or not dot or not name:
+            raise ScenarioError(f"set: {key!r}: expected 'plant.NAME' or 'controller.NAME'")
+        overrides.setdefault(section, {})[name] = value
+    ordering = {"gs": "gauss-seidel"}.get(ordering, ordering)
+    return s.with_options(step=seconds(step, "step"), duration=seconds(stop, "stop"),
+                          ordering=ordering, record_every=record_every,
+                          overrides=overrides or None, origin="set=")
+
+
+# ----- the closed loop -----------------------------------------------------------------------
+
+@dataclass
+class Resume:
+    """Where a checkpointed run continues (:mod:`cosim.checkpoint`)."""
+
+    k: int
+    states: dict[str, bytes]
+    metrics: tuple[dict, dict]  # accumulators, first and last rows
+    outputs_t0: dict[str, float]
+    spin_wall: float
+    baseline: Table
+
+
+def run_closed_loop(scenario: Scenario, engine: str = "fmu", fmus=None, observers=(),
+                    cache=None, build: bool = True, resume: Resume | None = None,
+                    record: bool = True) -> Result:
+    if resume and engine != "fmu":
+        raise ValueError("only FMU runs are checkpointed and resumed")
+    setup = closed_loop.prepare(scenario)
+    regions = output_regions()
+    m_u = regions.m - 1
+    wall = time.perf_counter()
+    plant_path = controller_path = None
+    if engine == "fmu":
+        plant_path, controller_path = locate_fmus(fmus, build)
+    spin = _spin_up(setup, engine, plant_path, cache) if resume is None else \
+        SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
+    start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
+    external = closed_loop.external_samples(setup, start)
+    p = setup.controller_params
+    metrics = LoopMetrics(m_u, regions.n, setup.n_r, setup.W, p["gamma10"], p["R0star"],
+                          scenario.transient, scenario.step, setup.n_steps * scenario.step)
+    if resume:
+        metrics.set_state(*resume.metrics)
+    recorder = Recorder(scenario.record_every if record else 0)
+    every = [metrics, recorder, *observers]
+
+    def checkpoint_state():
+        acc, rows = metrics.get_state()
+        return {"metrics": acc, "outputs_t0": spin.outputs_t0, "spin_wall": spin.wall_s}, rows
+
+    first = resume.k if resume else 0
+    grid = Grid.uniform(setup.t0, setup.step, setup.n_steps)
+    loop_wall = time.perf_counter()
+    if engine == "fmu":
+        with FmuInstance(plant_path, "plant") as plant, \
+                FmuInstance(controller_path, "controller") as controller:
+            instances = {"plant": plant, "controller": controller}
+            master = Master(instances, closed_loop.connections(m_u, regions.n),
+                            closed_loop.external_inputs(m_u), scenario.ordering)
+            columns, units = master.columns, master.units
+            dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
+                                 spin.baseline)
+            parameters = {"plant": setup.plant_overrides,
+                          "controller": setup.controller_overrides}
+
+            def run():
+                if resume:
+                    master.restore(setup.t0, setup.t_end, parameters, resume.states)
+                else:
+                    master.initialize(setup.t0, setup.t_end, parameters, external[0],
+                                      {"plant": spin.state} if spin.state else None)
+                master.simulate(grid, external, dispatch, first)
+            steps_wall = _observed(dispatch, run)
+    else:
+        columns, units = inprocess_columns(closed_loop.external_inputs(m_u))
+        dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
+                             spin.baseline)
+        steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch))
+    loop_wall = time.perf_counter() - loop_wall
+    summary = _summary(setup, metrics, spin, engine, start.storage)
+    summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
+                   wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
+    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline)
+
+
+def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
+    key = None
+    if cache is not None:
+        from .cache import spin_up_key
+        key = spin_up_key(setup, engine, plant_path)
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+    spin = spin_up_fmu(plant_path, setup) if engine == "fmu" else spin_up_pure(setup)
+    if cache is not None:
+        cache.put(key, spin)
+    return spin
+
+
+def _dispatch(observers, columns, units, setup, first, checkpoint_state, baseline):
+    return Dispatch(observers, RunInfo(columns, units, setup.t0, setup.n_steps, setup.step,
+                                       first, checkpoint_state, baseline))
+
+
+def _observed(dispatch: Dispatch, run) -> float:
+    """Run with the observers started and ended, whatever happens; the wall time [s]."""
+    dispatch.start()
+    completed = False
+    wall = time.perf_counter()
+    try:
+        run()
+        completed = True
+    finally:
+        dispatch.end(completed)
+    return time.perf_counter() - wall
+
+
+def _summary(setup, metrics: LoopMetrics, spin: SpinUp, engine: str, storage: float) -> dict:
+    s = setup.scenario
+    duration = setup.n_steps * s.step
+    R_star = setup.plant_params.background_rate
+    out = {
+        "kind": "closed-loop", "scenario": s.name, "source": s.source, "engine": engine,
+        "ordering": s.ordering,
+        "start_date": s.start_date.isoformat(), "start_time_s": float(setup.t0),
+        "step_s": s.step, "steps": setup.n_steps, "duration_yr": duration / SECONDS_PER_YEAR,
+        "record_every": s.record_every, "refinement": setup.plant_params.refinement,
+        "demand_rows": setup.n_r,
+    }
+    out.update(metrics.summary())
+    # With no-flux boundaries beta h A d(u_mean)/dt = sum_j Q_j: what the demand alone
+    # would do to the mean pressure, next to what the wells did (u_mean_end - start).
+    out["u_mean_change_implied_by_demand_MPa"] = out["demand_volume_Mm3"] * 1e6 / storage / 1e6
+    events = spin.baseline["baseline.events"]
+    out.update({
+        "events_uncontrolled": float(events[-1] - events[0]),
+        "events_background": R_star * duration,
+        "background_rate_events_per_yr": R_star * SECONDS_PER_YEAR,
+        "weights": setup.W.tolist(),
+    })
+    return out
+
+
+# ----- the history -------------------------------------------------------------------------
+
+class _Window(Observer):
+    """Events at the ends of the catalogue's window (interpolated between the points)."""
+
+    def on_start(self, run: RunInfo) -> None:
+        self.t0, self.c_e = run.t0, run.column["plant.events"]
+        self.c_u = run.column["plant.u_mean"]
+        self.first = self.last = None
+        self.at = {}
+
+    def on_block(self, k0: int, block: np.ndarray) -> None:
+        if self.first is None:
+            self.first = block[0].copy()
+        rows = block if self.last is None else np.vstack([self.last, block])
+        t = rows[:, 0] + self.t0
+        for bound in WINDOW:
+            if t[0] <= bound <= t[-1]:
+                self.at[bound] = float(np.interp(bound, t, rows[:, self.c_e]))
+        self.last = block[-1].copy()
+
+    def events(self) -> float:
+        ends = [self.at.get(b) for b in WINDOW]
+        first, last = self.first[self.c_e], self.last[self.c_e]
+        return (last if ends[1] is None else ends[1]) - (first if ends[0] is None else ends[0])
+
+
+def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True) -> Result:
+    """The plant FMU alone under the historical extraction, spread equally over the
+    wells, from the scenario's start (the uncontrolled validation)."""
+    closed_loop.check_geometry(scenario)
+    production = load_production(scenario.production) if scenario.production \
+        else load_production()
+    (plant_path,) = locate_fmus(fmus, build, names=("ReservoirPlant",))
+    t0 = scenario.start
+    stop = t0 + scenario.n_steps * scenario.step
+    wall = time.perf_counter()
+    t, fluxes = history_steps(production, scenario.step, stop, output_regions().n, start=t0)
+    window, recorder = _Window(), Recorder(scenario.record_every)
+    with FmuInstance(plant_path, "plant") as plant:
+        master = plant_alone(plant)
+        master.initialize(t0, stop, {"plant": scenario.plant}, fed_before_each_step(fluxes)[0])
+        run_plant_alone(master, t, fluxes, [window, recorder, *observers])
+        columns, units = master.columns, master.units
+    summary = {
+        "kind": "history", "scenario": scenario.name, "source": scenario.source,
+        "start_date": scenario.start_date.isoformat(), "start_time_s": float(t0),
+        "step_s": scenario.step, "steps": len(t) - 1, "record_every": scenario.record_every,
+        "events_dec1991_jan2023": window.events(), "events_observed": OBSERVED_EVENTS,
+        "u_mean_start_MPa": float(window.first[window.c_u] / 1e6),
+        "u_mean_end_MPa": float(window.last[window.c_u] / 1e6),
+        "wall_time_s": time.perf_counter() - wall,
+    }
+    return Result(Table(columns, units, recorder.rows()), summary, scenario, None)

@@ -1,0 +1,188 @@
+"""The import graph of the packages: the layering the README promises, checked on the source.
+
+Every ``.py`` file of the packages below is parsed with :mod:`ast`, and every ``import``
+and ``from ... import`` node is collected, wherever it is (module level, inside functions,
+under ``if TYPE_CHECKING``). Relative imports are resolved to absolute module names. The
+rules are on direct imports, one test each; a failure lists ``file:line`` and the import.
+
+  reservoir        the shared domain: no FMU package, no master, no FMI library
+  plant_fmu, controller_fmu, signals_fmu
+                   no FMU package imports another one, nor the master
+  numerics         every module of reservoir, plant_fmu and controller_fmu except the FMI
+                   layer (NUMERICS_EXCEPTIONS) imports neither fmi_facade nor an FMI library
+  fmi_facade       the shared FMI layer knows no particular FMU and no master
+"""
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("reservoir", "plant_fmu", "controller_fmu", "signals_fmu", "fmi_facade", "cosim")
+FMI_LIBRARIES = ("pythonfmu", "fmpy")
+
+#: The FMI layer of the numerics packages, allowed to import fmi_facade and pythonfmu.
+NUMERICS_EXCEPTIONS = {
+    # plant_fmu has no separate table module: its variable table (plant_table) lives in
+    # the facade, fmu.py, beside the ReservoirPlant class that registers it
+    "plant_fmu/fmu.py",      # the ReservoirPlant facade and its variable table
+    "plant_fmu/build.py",    # build_plant_fmu: pythonfmu through fmi_facade.build
+    "controller_fmu/fmu.py",    # the SuperTwistingController facade
+    "controller_fmu/build.py",  # build_controller_fmu
+    "controller_fmu/table.py",  # the controller's FMI variable table (fmi_facade.variables)
+}
+
+
+@dataclass(frozen=True)
+class Import:
+    file: str    # relative to the repository root, e.g. "plant_fmu/model.py"
+    line: int
+    module: str  # absolute name of the imported module ("from a import b" gives "a")
+    names: tuple[str, ...]  # the names of "from a import b, c"; () for "import a"
+    in_function: bool
+
+    @property
+    def top(self) -> str:
+        return self.module.split(".")[0]
+
+    def targets(self) -> tuple[str, ...]:
+        """``module`` and, for a from-import, ``module.name`` (a name may be a submodule,
+        as in ``from fmi_facade import state_blob``)."""
+        return (self.module,) + tuple(f"{self.module}.{n}" for n in self.names)
+
+    def __str__(self) -> str:
+        what = f"from {self.module} import {', '.join(self.names)}" if self.names \
+            else f"import {self.module}"
+        return f"{self.file}:{self.line}: {what}"
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def resolve(node: ast.ImportFrom, module: str, is_package: bool) -> str:
+    """The absolute module of ``from <dots><name> import ...`` inside ``module``."""
+    if node.level == 0:
+        return node.module
+    package = module.split(".") if is_package else module.split(".")[:-1]
+    if node.level - 1 > len(package) - 1:
+        raise ValueError(f"{module}: relative import beyond the top-level package")
+    base = package[:len(package) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+class _Collector(ast.NodeVisitor):
+    def __init__(self, file: str, module: str, is_package: bool):
+        self.file, self.module, self.is_package = file, module, is_package
+        self.depth = 0
+        self.found: list[Import] = []
+
+    def _function(self, node):
+        self.depth += 1
+        self.generic_visit(node)
+        self.depth -= 1
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_Lambda = _function
+
+    def visit_Import(self, node: ast.Import):
+        for alias in node.names:
+            self.found.append(Import(self.file, node.lineno, alias.name, (), self.depth > 0))
+
+    def visit_ImportFrom(self, node: ast.ImportFrom):
+        self.found.append(Import(self.file, node.lineno,
+                                 resolve(node, self.module, self.is_package),
+                                 tuple(a.name for a in node.names), self.depth > 0))
+
+
+def imports_of(path: Path) -> list[Import]:
+    collector = _Collector(path.relative_to(ROOT).as_posix(), module_name(path),
+                           path.name == "__init__.py")
+    collector.visit(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)))
+    return collector.found
+
+
+def python_files(package: str) -> list[Path]:
+    return sorted(f for f in (ROOT / package).rglob("*.py") if "__pycache__" not in f.parts)
+
+
+@cache
+def imports(package: str) -> tuple[Import, ...]:
+    return tuple(i for f in python_files(package) for i in imports_of(f))
+
+
+def offending(packages, forbidden, files=lambda i: True) -> list[Import]:
+    return [i for p in packages for i in imports(p) if i.top in forbidden and files(i)]
+
+
+def report(rule: str, bad: list[Import]) -> str:
+    return f"{rule}; {len(bad)} offending import(s):\n" + "\n".join(f"  {i}" for i in bad)
+
+
+# ----- the walker itself ------------------------------------------------------------------
+
+def test_walker_finds_module_level_and_function_level_imports():
+    model = [i for i in imports("plant_fmu") if i.file == "plant_fmu/model.py"]
+    assert any(i.module == "reservoir.fem" and "discretize" in i.names and not i.in_function
+               for i in model), model
+    assert any(i.module == "plant_fmu.diffusion" for i in model), "relative import unresolved"
+    # controller_fmu/build.py imports its table inside a nested function, relatively
+    build = [i for i in imports("controller_fmu") if i.file == "controller_fmu/build.py"]
+    assert any(i.module == "controller_fmu.table" and i.in_function for i in build), build
+    # "from . import fmu" in plant_fmu/build.py names the submodule plant_fmu.fmu
+    assert any("plant_fmu.fmu" in i.targets() for i in imports("plant_fmu")
+               if i.file == "plant_fmu/build.py")
+    # and "import x" forms: the FMU layer does import the FMI library
+    assert any(i.module == "pythonfmu" for i in imports("fmi_facade"))
+
+
+def test_walker_reads_every_package_and_the_exceptions_exist():
+    for package in PACKAGES:
+        assert python_files(package), f"no Python files under {ROOT / package}"
+        assert imports(package), f"no imports found in {package}"
+    assert "reservoir/fem.py" in {f.relative_to(ROOT).as_posix()
+                                  for f in python_files("reservoir")}
+    for exception in NUMERICS_EXCEPTIONS:  # a renamed file must not widen the exceptions
+        assert (ROOT / exception).is_file(), exception
+
+
+def test_resolve_relative_imports():
+    def tree(src):
+        return ast.parse(src).body[0]
+    assert resolve(tree("from .fem import x"), "reservoir.regions", False) == "reservoir.fem"
+    assert resolve(tree("from . import fmu"), "plant_fmu.build", False) == "plant_fmu"
+    assert resolve(tree("from .native import y"), "fmi_facade", True) == "fmi_facade.native"
+    assert resolve(tree("from ..a import b"), "p.q.r", False) == "p.a"
+
+
+# ----- the rules --------------------------------------------------------------------------
+
+def test_reservoir_imports_no_fmu_master_or_fmi_library():
+    forbidden = ("plant_fmu", "controller_fmu", "signals_fmu", "fmi_facade", "cosim") \
+        + FMI_LIBRARIES
+    bad = offending(["reservoir"], forbidden)
+    assert not bad, report(f"reservoir must not import {', '.join(forbidden)}", bad)
+
+
+def test_fmu_packages_do_not_import_each_other_or_the_master():
+    fmus = ("plant_fmu", "controller_fmu", "signals_fmu")
+    bad = [i for p in fmus for i in offending([p], [q for q in fmus if q != p] + ["cosim"])]
+    assert not bad, report("an FMU package imports another FMU package or cosim", bad)
+
+
+def test_numerics_modules_import_no_fmi_code():
+    forbidden = ("fmi_facade",) + FMI_LIBRARIES
+    bad = offending(["reservoir", "plant_fmu", "controller_fmu"], forbidden,
+                    files=lambda i: i.file not in NUMERICS_EXCEPTIONS)
+    assert not bad, report(f"numerics modules must not import {', '.join(forbidden)} "
+                           f"(FMI layer: {', '.join(sorted(NUMERICS_EXCEPTIONS))})", bad)
+
+
+def test_fmi_facade_knows_no_particular_fmu_nor_the_master():
+    forbidden = ("plant_fmu", "controller_fmu", "signals_fmu", "cosim")
+    bad = offending(["fmi_facade"], forbidden)
+    assert not bad, report(f"fmi_facade must not import {', '.join(forbidden)}", bad)
