@@ -1,4 +1,4 @@
-"""Which design choices move the closed-loop result (README, "Where the paper is not
+"""Which design choices move the closed-loop result (docs/research.md, "Where the paper is not
 reproduced"). Each line is the scenario with one change, run in-process (equal to the FMU
 co-simulation to 1e-10, see tests/master/test_equivalence.py).
 

@@ -12,8 +12,12 @@ D' = W Q_ls, where Q_ls minimises ||W Q - D|| over the box (bounded least square
 The residual W Q - D != 0 is then reported and not hidden. With no demand rows the
 projection is a plain clip.
 
-The projection is a small convex QP (n = 29 unknowns, at most 2 equality rows), solved
-exactly by a primal active-set method started from the feasible point Q_ls.
+The projection is a small convex QP (n = 29 unknowns, at most 2 equality rows). When
+every well belongs to one row at most (scenarios 1 and 2), the rows separate, and each
+is a one-dimensional search for its Lagrange multiplier over a clipped vector, solved
+exactly by :func:`project_on_row` (microseconds). Rows that share wells fall back to a
+primal active-set method started from the feasible point Q_ls (bounded least squares),
+also exact but a hundred times slower.
 """
 from __future__ import annotations
 
@@ -45,12 +49,48 @@ def limit_rates(Q_star: np.ndarray, W: np.ndarray, D: np.ndarray, Q_max: float) 
         return Limited(Q_star.copy(), False, True)
     if W.shape[0] == 0:
         return Limited(np.clip(Q_star, -Q_max, Q_max), True, True)
+    support = W != 0
+    if np.all(support.sum(axis=0) <= 1):  # every well in one row at most: rows separate
+        Q = np.clip(Q_star, -Q_max, Q_max)
+        feasible = True
+        for r in range(W.shape[0]):
+            on = support[r]
+            Q[on], ok = project_on_row(Q_star[on], W[r, on], float(D[r]), Q_max)
+            feasible &= ok
+        return Limited(Q, True, feasible)
     ls = lsq_linear(W, D, bounds=(-Q_max, Q_max), method="bvls", tol=1e-14)
     Q0 = np.clip(ls.x, -Q_max, Q_max)
     scale = np.linalg.norm(W) * Q_max * np.sqrt(W.shape[1]) + np.linalg.norm(D)
     feasible = bool(np.linalg.norm(W @ Q0 - D) <= 1e-9 * scale)
     target = D if feasible else W @ Q0
     return Limited(_project(Q_star, W, target, Q_max, Q0), True, feasible)
+
+
+def project_on_row(q: np.ndarray, w: np.ndarray, d: float, u: float) -> tuple[np.ndarray, bool]:
+    """min ||x - q|| s.t. w . x = d, |x_i| <= u, for one row w with no zero entry; when
+    d is out of reach, the nearest reachable d' = clip(d, -u ||w||_1, u ||w||_1) instead.
+    Returns (x, whether d was reachable).
+
+    Exact, with no iteration: the KKT conditions give x(lam) = clip(q + lam w, -u, u),
+    and phi(lam) = w . x(lam) is continuous, non-decreasing and piecewise linear, with
+    kinks where an entry meets a bound, lam = (+-u - q_i) / w_i. phi at the sorted kinks
+    brackets d', and phi is linear in between: one division gives lam."""
+    reach = u * np.abs(w).sum()
+    scale = reach + abs(d)
+    feasible = abs(d) <= reach + 1e-12 * scale
+    d = min(max(d, -reach), reach)
+    kinks = np.sort(np.concatenate([(u - q) / w, (-u - q) / w]))
+    phi = np.clip(q + kinks[:, None] * w, -u, u) @ w
+    k = int(np.searchsorted(phi, d))  # phi[k - 1] < d <= phi[k]
+    if k == 0:
+        lam = kinks[0]
+    elif k == len(kinks):
+        lam = kinks[-1]
+    else:
+        lo, hi = kinks[k - 1], kinks[k]
+        slope = (phi[k] - phi[k - 1]) / (hi - lo) if hi > lo else 0.0
+        lam = lo + (d - phi[k - 1]) / slope if slope > 0 else hi
+    return np.clip(q + lam * w, -u, u), bool(feasible)
 
 
 def _project(q: np.ndarray, W: np.ndarray, b: np.ndarray, u: float, x: np.ndarray) -> np.ndarray:

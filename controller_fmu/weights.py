@@ -22,6 +22,7 @@ This is a local search: it does not prove a global optimum.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import null_space
@@ -59,7 +60,24 @@ class OptimisedWeights:
 
 def optimise_weights(B0: np.ndarray, pattern: np.ndarray, starts: int = 24,
                      seed: int = 0) -> OptimisedWeights:
+    """The search is deterministic (seeded) but takes ~0.25 s, and the FMU's default W,
+    every scenario's preparation, sweeps and resumes ask for the same designs: it runs
+    once per (B0, pattern) in a process. The returned W is read-only."""
+    B0 = np.asarray(B0, float)
     pattern = np.atleast_2d(np.asarray(pattern, float))
+    return _cached(B0.tobytes(), B0.shape, pattern.tobytes(), pattern.shape, starts, seed)
+
+
+@lru_cache(maxsize=32)
+def _cached(B0: bytes, B0_shape, pattern: bytes, pattern_shape, starts: int,
+            seed: int) -> OptimisedWeights:
+    found = _optimise(np.frombuffer(B0).reshape(B0_shape),
+                      np.frombuffer(pattern).reshape(pattern_shape), starts, seed)
+    found.W.flags.writeable = False
+    return found
+
+
+def _optimise(B0: np.ndarray, pattern: np.ndarray, starts: int, seed: int) -> OptimisedWeights:
     mask = pattern != 0
     scale = np.abs(B0).max()  # J scales with 1/B0: keep the search well conditioned
     Bn = B0 / scale

@@ -7,7 +7,6 @@ start from :func:`prepare`, so they run the same law on the same samples.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from functools import lru_cache
 
 import numpy as np
 
@@ -135,17 +134,7 @@ def weights(scenario: Scenario, params: dict, regions) -> np.ndarray:
     incidence = np.array([[params[f"B0_incidence[{i + 1},{j + 1}]"] for j in range(n)]
                           for i in range(regions.m)])
     B0 = nominal_B0(regions, params["beta0"], params["thickness"], incidence)
-    return _optimised(B0.tobytes(), B0.shape, pattern.tobytes(), pattern.shape).copy()
-
-
-@lru_cache(maxsize=32)
-def _optimised(B0: bytes, B0_shape, pattern: bytes, pattern_shape) -> np.ndarray:
-    """optimise_weights is deterministic (seeded) but takes ~0.25 s; sweeps, resumes and
-    convergence studies prepare the same design many times."""
-    W = optimise_weights(np.frombuffer(B0).reshape(B0_shape),
-                         np.frombuffer(pattern).reshape(pattern_shape)).W
-    W.flags.writeable = False
-    return W
+    return optimise_weights(B0, pattern).W.copy()
 
 
 # ----- wiring --------------------------------------------------------------------------------

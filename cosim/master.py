@@ -26,7 +26,7 @@ samples at the end of its step, see ``controller_fmu.fmu``):
   * ``jacobi``: every instance gets the values of t_k, then all step. The controller
     then sees y(t_k) where Gauss-Seidel gives y(t_k+1), so Q_k+1 = law(y_k): one more
     sample of delay (H). The instances could step in parallel, but the extra delay
-    widens the error band (measured in the README), and both FMUs here are cheap.
+    widens the error band (measured in docs/research.md), and both FMUs here are cheap.
 External inputs (references and demand) are the scenario's samples at t_k+1 in both.
 
 The same master runs the plant alone with the well rates as its external input (the

@@ -1,6 +1,6 @@
 """Acceptance metrics of a closed-loop run, computed at every communication point (not
 only at the recorded ones) from the trace's chunks. Names and units are listed in the
-README ("summary.json").
+docs/user-guide.md ("summary.json").
 
 Each row k holds the plant outputs y(t_k), the controller outputs (Q_k is the command
 applied over [t_k, t_k+1]) and the external inputs r(t_k), D(t_k). The errors are

@@ -80,10 +80,15 @@ def _outputs(out_dir, data, year, name) -> Path:
     plt = _pyplot()
     regions = output_regions()
     fig, (ax_u, ax_r) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    refs = np.column_stack([data[f"controller.r_u[{i + 1}]"]
+                            for i in range(len(data.matching("plant.y_u")))])
+    shared = bool(np.all(refs == refs[:, :1]))  # one dashed line, not five on top
     for i, col in enumerate(data.matching("plant.y_u")):
         line, = ax_u.plot(year, data[col] / MPA, label=regions.names[i])
-        ax_u.plot(year, data[f"controller.r_u[{i + 1}]"] / MPA, "--", lw=0.8,
-                  color=line.get_color())
+        if not shared:
+            ax_u.plot(year, refs[:, i] / MPA, "--", lw=0.8, color=line.get_color())
+    if shared:
+        ax_u.plot(year, refs[:, 0] / MPA, "k--", lw=1, label="reference (every town)")
     ax_u.set_ylabel("region pressure [MPa]")
     ax_u.set_title(f"{name}: town pressures (solid) and their references (dashed)")
     ax_u.legend(ncol=5, fontsize=8)

@@ -204,6 +204,11 @@ class _Reader:
         return value
 
     def duration(self, table: dict, key: str, where: str, default=...):
+        value = table.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            raise self.error(where, f"expected a duration string such as \"{value}y\", "
+                                    f"\"{value}d\" or \"{value}s\", got the bare number "
+                                    f"{value!r}")
         text = self.get(table, key, where, str, default)
         if text is None or isinstance(text, float):
             return text

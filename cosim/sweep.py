@@ -226,13 +226,13 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
 
 def write_table(out: Path, records: list[dict]) -> None:
     """``metrics.csv``: one row per sample, written with the csv module. Every cell of a
-    numeric column reads back with ``float()`` (empty for a failed sample, ``nan`` for a
-    missing factor); ``conditions_held`` is 1 or 0 (empty when failed); ``error`` is
-    text."""
+    numeric column reads back with ``float()``: ``nan`` where a sample has no value (it
+    failed, or the run ended before the transient); ``conditions_held`` is 1 or 0, empty
+    for a failed sample; ``error`` is text, empty when the sample ran."""
     names = sorted({k for r in records for k in r.get("factors", {})})
     header = ["sample", "error"] + [f"factor_{n}" for n in names] + list(METRICS) \
         + ["conditions_held"]
-    number = lambda v: "" if v is None else repr(float(v))
+    number = lambda v: "nan" if v is None else repr(float(v))
     path = out / "metrics.csv"
     partial = path.with_name(path.name + ".partial")
     with open(partial, "w", newline="", encoding="utf-8") as f:

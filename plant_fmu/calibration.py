@@ -13,9 +13,10 @@ import dataclasses
 
 from reservoir.geometry import Geometry, load_geometry
 from reservoir.parameters import PlantParameters
+from reservoir.production import OBSERVED_EVENTS, WINDOW
 
 from .model import ReservoirModel
-from .uncontrolled import OBSERVED_EVENTS, WINDOW, run_history
+from .uncontrolled import run_history
 
 
 def events_for_width(geometry: Geometry, width_km: float, params=PlantParameters()) -> float:

@@ -1,10 +1,21 @@
-"""Backward-Euler stepping of the semi-discrete diffusion M u' + c K u = s.
+"""Backward-Euler stepping of the semi-discrete diffusion M u' + c K u = S Q.
 
-Each step solves (M + dt c K) u_new = M u + dt s. The factorisation of M + dt c K is
-cached per step size, so equal sub-steps (and equal communication steps) reuse it.
-Backward Euler is L-stable, keeps the discrete mass balance exact,
-1^T M (u_new - u) = dt 1^T s, and makes (u_new - u)/dt the exact rate that drives the
+Each step solves (M + dt c K) u_new = M u + dt S Q, with S = F / (beta h) the sources
+per unit well flux. Backward Euler is L-stable, keeps the discrete mass balance exact,
+1^T M (u_new - u) = dt 1^T S Q, and makes (u_new - u)/dt the exact rate that drives the
 seismicity update over the step.
+
+How the solve is done depends on the mesh size (:data:`DENSE_MAX_NODES`):
+
+  * small meshes (level 0): the step as a dense affine map,
+    u_new = P u + dt G Q with P = A^-1 M and G = A^-1 S, A = M + dt c K. One matrix-vector
+    product replaces a sparse triangular solve and the sparse M u (measured in
+    ``benchmarks/plant_step_cost.py``), and G Q is formed once per communication step;
+  * larger meshes: a sparse LU of A (SuperLU), with M, S as CSR matrices, so no dense
+    N x n_wells product and no threaded BLAS call scales with the mesh.
+
+Either way the factors are cached per step size, so equal sub-steps (and equal
+communication steps) reuse them.
 """
 from __future__ import annotations
 
@@ -15,26 +26,59 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 CACHE_SIZE = 4  # distinct step sizes kept factorised (a run uses one or two)
+#: above this many nodes the sparse LU is cheaper than the dense map: measured here, 25
+#: against 43 us a step at level 0 (252 nodes), 396 against 86 us at level 1 (948)
+DENSE_MAX_NODES = 500
+
+
+class _Dense:
+    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: np.ndarray):
+        lu = splu(sp.csc_matrix(A))
+        self.P = lu.solve(M.toarray())  # A^-1 M
+        self.G = lu.solve(np.asarray(S))  # A^-1 S
+
+    def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:
+        return dt * (self.G @ Q)
+
+    def step(self, u: np.ndarray, forcing: np.ndarray) -> np.ndarray:
+        return self.P @ u + forcing
+
+
+class _Sparse:
+    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: sp.csr_matrix):
+        self.lu, self.M, self.S = splu(sp.csc_matrix(A)), M, S
+
+    def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:
+        return dt * (self.S @ Q)
+
+    def step(self, u: np.ndarray, forcing: np.ndarray) -> np.ndarray:
+        return self.lu.solve(self.M @ u + forcing)
 
 
 class ImplicitDiffusion:
-    def __init__(self, M: sp.spmatrix, K: sp.spmatrix, diffusivity: float):
-        self.M = sp.csc_matrix(M)
-        self.K = sp.csc_matrix(K)
+    def __init__(self, M: sp.spmatrix, K: sp.spmatrix, diffusivity: float, S: np.ndarray):
+        self.M = sp.csr_matrix(M)
+        self.K = sp.csr_matrix(K)
         self.c = float(diffusivity)
-        self._factors: OrderedDict[float, object] = OrderedDict()
+        self.dense = self.M.shape[0] <= DENSE_MAX_NODES
+        self.S = np.asarray(S, float) if self.dense else sp.csr_matrix(S)
+        self._factors: OrderedDict[float, _Dense | _Sparse] = OrderedDict()
 
-    def _factor(self, dt: float):
-        lu = self._factors.get(dt)
-        if lu is None:
-            lu = splu(sp.csc_matrix(self.M + (dt * self.c) * self.K))
-            self._factors[dt] = lu
+    def stepper(self, dt: float) -> _Dense | _Sparse:
+        """The solver of one step of length dt: ``forcing(Q, dt)`` once per flux, then
+        ``step(u, forcing)`` per sub-step."""
+        f = self._factors.get(dt)
+        if f is None:
+            A = self.M + (dt * self.c) * self.K
+            f = (_Dense if self.dense else _Sparse)(A, self.M, self.S)
+            self._factors[dt] = f
             if len(self._factors) > CACHE_SIZE:
                 self._factors.popitem(last=False)
         else:
             self._factors.move_to_end(dt)
-        return lu
+        return f
 
-    def step(self, u: np.ndarray, source: np.ndarray, dt: float) -> np.ndarray:
-        """u at t + dt, with the source s [Pa m^2/s per node] held over the step."""
-        return self._factor(dt).solve(self.M @ u + dt * source)
+    def step(self, u: np.ndarray, Q: np.ndarray, dt: float) -> np.ndarray:
+        """u at t + dt with the well fluxes Q held over the step."""
+        f = self.stepper(dt)
+        return f.step(u, f.forcing(Q, dt))

@@ -21,13 +21,14 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse as sp
 
 from reservoir.fem import Discretization, discretize
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 from reservoir.parameters import PlantParameters
 
 from .diffusion import ImplicitDiffusion
-from .seismicity import logistic_step
+from .seismicity import logistic_update
 
 #: A step shorter than this [s] leaves the state as it is: the pressure changes by less
 #: than its round-off, and u_t = du/dt would be round-off divided by a vanishing dt.
@@ -59,16 +60,35 @@ class ReservoirModel:
         self.params = params
         self.geometry = geometry
         self.disc = _cached_discretization(geometry, int(params.refinement))
-        self.diffusion = ImplicitDiffusion(self.disc.M, self.disc.K, params.diffusivity)
+        self.diffusion = ImplicitDiffusion(self.disc.M, self.disc.K, params.diffusivity,
+                                           self.disc.F / (params.compressibility
+                                                          * params.thickness))
         density = self.disc.density
         if params.density_width_scale != 1.0:
             d = geometry.density
             density = replace(d, width_km=d.width_km * params.density_width_scale)(
                 self.disc.mesh.mesh.p.T / 1e3)
         self.gamma1 = params.gamma1_max * density
-        self._source_per_flux = self.disc.F / (params.compressibility * params.thickness)
-        self._sr_weights = self.disc.region_weights[-1]
+        # the outputs but the events are one product with the stacked [u; R], in the
+        # FMU's order: y_u = w_i . u, y_R = w_R . R, u_mean, R_mean
+        w, mean, zero = self.disc.region_weights, self.disc.mean_weights, \
+            np.zeros(self.disc.n_nodes)
+        rows = [np.concatenate([wi, zero]) for wi in w[:-1]] + [
+            np.concatenate([zero, w[-1]]), np.concatenate([mean, zero]),
+            np.concatenate([zero, mean])]
+        self._of_uR = np.array(rows)
+        if not self.diffusion.dense:  # no dense product that grows with the mesh
+            self._of_uR = sp.csr_matrix(self._of_uR)
         self.state = self.initial_state()
+
+    @property
+    def state(self) -> PlantState:
+        return self._state
+
+    @state.setter
+    def state(self, state: PlantState) -> None:
+        self._state = state
+        self._outputs = self._outputs_of(state)
 
     @property
     def n_wells(self) -> int:
@@ -89,43 +109,51 @@ class ReservoirModel:
         """The state after H seconds with the well fluxes Q [m^3/s] held constant."""
         if H < NEGLIGIBLE_STEP:
             return state
+        return self._advance(state, Q, H)[0]
+
+    def _advance(self, state: PlantState, Q: np.ndarray, H: float):
         p = self.params
         n, dt = self.substeps(H)
-        source = self._source_per_flux @ Q
+        stepper = self.diffusion.stepper(dt)
+        forcing = stepper.forcing(Q, dt)
         u, R, events = state.u, state.R, state.events
         mean_w = self.disc.mean_weights
-        R_mean = mean_w @ R
+        R_mean = float(mean_w @ R)
+        # g = alpha dt = gamma2 R* dt - gamma1 (u_new - u): the rate u_t times dt, exactly
+        drive_dt, gamma2_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt
         for _ in range(n):
-            u_new = self.diffusion.step(u, source, dt)
-            alpha = p.gamma2 * p.background_rate - self.gamma1 * ((u_new - u) / dt)
-            R = logistic_step(R, alpha, p.gamma2, dt)
-            R_mean_new = mean_w @ R
+            u_new = stepper.step(u, forcing)
+            R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt)
+            R_mean_new = float(mean_w @ R)
             events += 0.5 * dt * (R_mean + R_mean_new)
             u, R_mean = u_new, R_mean_new
-        return PlantState(u=u, R=R, events=events)
+        new = PlantState(u=u, R=R, events=events)
+        return new, self._outputs_of(new)
 
     def step(self, Q: np.ndarray, H: float) -> bool:
-        """Advance the model's own state; False (state untouched) if it would not be finite."""
-        new = self.advance(self.state, np.asarray(Q, float), float(H))
-        if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(new.R))
-                and math.isfinite(new.events)):
+        """Advance the model's own state; False (state untouched) if it would not be finite.
+        Checked on the outputs: every node has a positive weight in u_mean and R_mean, so
+        a non-finite node makes them non-finite."""
+        if float(H) < NEGLIGIBLE_STEP:
+            return True
+        new, out = self._advance(self._state, np.asarray(Q, float), float(H))
+        if not (math.isfinite(out[-3]) and math.isfinite(out[-2]) and math.isfinite(out[-1])):
             return False
-        self.state = new
+        self._state, self._outputs = new, out
         return True
 
     # ----- outputs (eq:output) -------------------------------------------------------------
     def region_pressures(self, state: PlantState | None = None) -> np.ndarray:
-        s = state or self.state
-        return self.disc.region_weights[:-1] @ s.u
+        return self.outputs(state)[:-4]
 
     def seismicity_region_rate(self, state: PlantState | None = None) -> float:
-        return float(self._sr_weights @ (state or self.state).R)
+        return float(self.outputs(state)[-4])
 
     def mean_pressure(self, state: PlantState | None = None) -> float:
-        return float(self.disc.mean_weights @ (state or self.state).u)
+        return float(self.outputs(state)[-3])
 
     def mean_rate(self, state: PlantState | None = None) -> float:
-        return float(self.disc.mean_weights @ (state or self.state).R)
+        return float(self.outputs(state)[-2])
 
     def output_names(self) -> list[str]:
         """The names of :meth:`outputs`, as the FMU declares them."""
@@ -134,7 +162,10 @@ class ReservoirModel:
 
     def outputs(self, state: PlantState | None = None) -> np.ndarray:
         """[y_u (m_u), y_R, u_mean, R_mean, events], the FMU's output order."""
-        s = state or self.state
-        return np.concatenate([self.region_pressures(s),
-                               [self.seismicity_region_rate(s), self.mean_pressure(s),
-                                self.mean_rate(s), s.events]])
+        return self._outputs.copy() if state is None else self._outputs_of(state)
+
+    def _outputs_of(self, s: PlantState) -> np.ndarray:
+        out = np.empty(self._of_uR.shape[0] + 1)
+        out[:-1] = self._of_uR @ np.concatenate((s.u, s.R))
+        out[-1] = s.events
+        return out

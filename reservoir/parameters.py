@@ -2,7 +2,7 @@
 
 Defaults are the paper's section 4.1 values converted to SI; the conversion is written
 out in each field's comment. ``thickness`` and ``initial_pressure`` are our choices (the
-paper does not give them): see the README, "Model choices".
+paper does not give them): see docs/models.md, "Model choices the paper leaves open".
 """
 from __future__ import annotations
 

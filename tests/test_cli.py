@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-SUBCOMMANDS = ["build", "run", "resume", "ssp", "plot", "list", "validate", "convergence"]
+SUBCOMMANDS = ["build", "run", "resume", "ssp", "sweep", "plot", "list", "reference", "validate",
+               "convergence"]
 
 
 def cosim(*args, cwd=None):
@@ -81,3 +82,44 @@ def test_validate_exit_code_counts_problems(plant_fmu_path, controller_fmu_path,
     r = cosim("validate", str(plant_fmu_path), str(controller_fmu_path),
               str(build_signals_fmu(fmu_dir)))
     assert r.returncode == 0 and r.stdout.count("no problems") == 3
+
+
+def test_an_unwritable_output_folder_is_refused_before_anything_runs(tmp_path):
+    """A file named as the folder, and (where chattr works) an immutable folder, which
+    even root cannot write: one line naming --out, before any FMU is built."""
+    (tmp_path / "taken").write_text("not a folder")
+    r = cosim("run", "--out", "taken", "--quiet", cwd=tmp_path)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+    assert "--out taken: is a file, not a folder" in r.stderr
+    assert not (tmp_path / "fmus").exists()
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    if subprocess.run(["chattr", "+i", str(locked)], capture_output=True).returncode:
+        pytest.skip("chattr +i is not available here")
+    try:
+        r = cosim("run", "--out", "locked", "--quiet", cwd=tmp_path)
+    finally:
+        subprocess.run(["chattr", "-i", str(locked)])
+    assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+    assert "--out locked: cannot write there" in r.stderr
+    assert not (tmp_path / "fmus").exists()
+
+
+def test_sweep_writes_a_table_that_loads_as_numbers(tmp_path, fmu_dir):
+    """metrics.csv reads back with the csv module and float() on every numeric cell."""
+    import csv
+    out = tmp_path / "sw"
+    r = cosim("sweep", "scenario-1", "--samples", "2", "--stop", "30d", "--workers", "1",
+              "--quiet", "--out", str(out), "--fmus", str(fmu_dir))
+    assert r.returncode == 0, r.stderr
+    assert "scenario-1: 2 samples (2 computed now" in r.stdout
+    with open(out / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(row["sample"]) for row in rows] == [0, 1]
+    for row in rows:
+        assert row["error"] == ""
+        for name, cell in row.items():
+            if name not in ("sample", "error"):
+                float(cell)  # a number (nan for the metrics after a transient not reached)
+        assert row["conditions_held"] in ("0", "1")
+        assert 0.7 <= float(row["factor_diffusivity"]) <= 1.3

@@ -1,4 +1,4 @@
-"""The import graph of the packages: the layering the README promises, checked on the source.
+"""The import graph of the packages: the layering docs/design.md promises, checked on the source.
 
 Every ``.py`` file of the packages below is parsed with :mod:`ast`, and every ``import``
 and ``from ... import`` node is collected, wherever it is (module level, inside functions,

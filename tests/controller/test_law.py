@@ -23,6 +23,7 @@ from controller_fmu.table import default_weights
 from controller_fmu.weights import cost, optimise_weights, scenario_pattern
 from fmi_facade.variables import SECONDS_PER_DAY as DAY
 from fmi_facade.variables import SECONDS_PER_YEAR as YR
+from reservoir.geometry import load_geometry
 from reservoir.parameters import PlantParameters
 from reservoir.regions import output_regions
 
@@ -109,7 +110,14 @@ def closed_loop(law, M, H, T, sigma0, d_integral, D_of_t, check_demand=True):
 
 
 def test_super_twisting_band_shrinks_with_H_squared():
-    """l = -1: after reaching, |sigma| stays in a band of order K2 H^2 (discrete ST)."""
+    """l = -1: after reaching, |sigma| stays in a band of order K2 H^2 (discrete ST).
+
+    The band is measured as the RMS of sigma over the last third of each run: the peak of
+    a limit cycle depends on where the samples fall in its phase (peak-based orders
+    scatter over 1.7..2.2 between successive H), its RMS does not. O(H^2) with one
+    constant means a fitted order of 2 (within 0.1, as for the mesh convergence) and the
+    same normalised band RMS / (K2 H^2) at every H (within 10 %, i.e. an order within
+    log2(1.1) / 3 = 0.05 of 2 over the factor 8 in H)."""
     rng = np.random.default_rng(3)
     M = uncertainty(3, 0.4)
     amp = 0.5e6 / YR * rng.uniform(0.5, 1.0, 6)  # 0.5 MPa/yr, |d'| ~ 3 MPa/yr^2
@@ -127,11 +135,11 @@ def test_super_twisting_band_shrinks_with_H_squared():
     bands = []
     for H in steps:
         s = closed_loop(law, M, H, 3 * YR, 1e5 * np.sign(rng.normal(size=6)), d_integral, demand)
-        bands.append(np.abs(s[-len(s) // 3:]).max())
+        bands.append(np.sqrt(np.mean(s[-len(s) // 3:] ** 2)))
     order = np.polyfit(np.log(steps), np.log(bands), 1)[0]
-    assert 1.7 < order < 2.3, order
-    assert np.all((np.array(bands) / (SI["K2"][0] * steps**2) > 0.3)
-                  & (np.array(bands) / (SI["K2"][0] * steps**2) < 10))
+    assert order == pytest.approx(2.0, abs=0.1), (order, bands)
+    normalised = np.array(bands) / (SI["K2"][0] * steps**2)
+    assert normalised.max() / normalised.min() < 1.1, normalised
 
 
 def test_linear_law_decays_exponentially_at_the_predicted_rate():
@@ -244,7 +252,11 @@ def test_B0_follows_eq_B01():
             expected = REGIONS.sign[i] / (SI["beta0"] * 200.0 * REGIONS.area[i]) if inside else 0
             assert B0[i, j] == pytest.approx(expected, rel=1e-15)
     assert np.all(REGIONS.incidence.sum(axis=0) == 1)  # each well in exactly one region
-    assert REGIONS.area.sum() == pytest.approx(886e6, rel=0.01)
+    # the six output regions partition the outline: their areas add up to the polygon's
+    # (shoelace formula on the geometry file's vertices), to round-off
+    x, y = np.asarray(load_geometry().outline_km, float).T * 1e3
+    outline = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    assert REGIONS.area.sum() == pytest.approx(outline, rel=1e-12)
 
 
 # ----- weights -----------------------------------------------------------------------------
@@ -296,7 +308,20 @@ def test_limits_project_onto_box_and_demand(seed):
     assert out.active and out.feasible
     assert np.all(np.abs(out.Q) <= 0.6 * (1 + 1e-14))
     assert np.linalg.norm(W @ out.Q - D) <= 1e-12 * np.linalg.norm(D)
-    assert np.allclose(out.Q, qp_reference(q, W, D, 0.6), atol=1e-6)
+    # Optimality (KKT) of min |x - q|^2 / 2 subject to W x = D, |x| <= u, checked
+    # directly: x = clip(q - W^T lam, -u, u) for one multiplier lam. The free entries fix
+    # lam (least squares, exact to round-off); each entry at a bound must be pushed
+    # beyond it by q - W^T lam.
+    x, u = out.Q, 0.6
+    free = np.abs(x) < u * (1 - 1e-12)
+    lam = np.linalg.lstsq(W[:, free].T, (q - x)[free], rcond=None)[0]
+    unclipped = q - W.T @ lam
+    assert np.allclose(unclipped[free], x[free], rtol=0, atol=1e-12)
+    assert np.all(unclipped[x >= u * (1 - 1e-12)] >= u - 1e-12)
+    assert np.all(unclipped[x <= -u * (1 - 1e-12)] <= -u + 1e-12)
+    # and the general-purpose solver: ftol = 1e-15 on an objective of unit strong
+    # convexity puts its answer within sqrt(2 ftol) ~ 4.5e-8 of the optimum
+    assert np.allclose(x, qp_reference(q, W, D, u), rtol=0, atol=1e-7)
 
 
 def test_infeasible_demand_meets_the_nearest_deliverable_demand():
@@ -315,25 +340,41 @@ def test_limits_without_demand_rows_clip():
                           np.clip(q, -1, 1))
 
 
+def _pushed_loop(Q_max, days=800, push_days=200):
+    """sigma' = B0 Q + d with d = 0.05 Pa/s (1.6 MPa/yr) on every region for
+    ``push_days``, then 0; the daily nu, limit flags and max |sigma|."""
+    ctrl = SampledSuperTwisting(SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1, Q_max))
+    sigma = np.zeros(6)
+    out = ctrl.start(sigma, [-1.0])
+    nus, active, band = [], [], []
+    for k in range(days):
+        d = np.full(6, 0.05) if k < push_days else np.zeros(6)
+        sigma = sigma + DAY * (B0 @ out.Q + d)
+        out = ctrl.step(DAY, sigma, [-1.0])
+        if Q_max is not None:
+            assert np.all(np.abs(out.Q) <= Q_max * (1 + 1e-14)) and out.feasible
+        assert abs(W1 @ out.Q + 1.0) <= 1e-12
+        nus.append(ctrl.nu.copy())
+        active.append(out.active)
+        band.append(np.abs(sigma).max())
+    return np.array(nus), active, np.array(band)
+
+
 def test_anti_windup_freezes_nu_while_the_limit_is_pushed():
     """A perturbation the limited wells cannot reject for 200 days, then none: nu stays
     put while the limit is pushed (no wind-up), W Q = D and |Q| <= Q_max hold throughout,
     and the loop recovers to the unlimited band once the perturbation is gone."""
     Q_max = 0.4  # unlimited rejection of d needs about 0.67 m^3/s per well
-    ctrl = SampledSuperTwisting(SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1, Q_max))
-    sigma = np.zeros(6)
-    out = ctrl.start(sigma, [-1.0])
-    nus, active = [], []
-    for k in range(800):
-        d = np.full(6, 0.05) if k < 200 else np.zeros(6)  # 1.6 MPa/yr
-        sigma = sigma + DAY * (B0 @ out.Q + d)
-        out = ctrl.step(DAY, sigma, [-1.0])
-        assert np.all(np.abs(out.Q) <= Q_max * (1 + 1e-14)) and out.feasible
-        assert abs(W1 @ out.Q + 1.0) <= 1e-12
-        nus.append(ctrl.nu.copy())
-        active.append(out.active)
-    nus = np.array(nus)
+    nus, active, band = _pushed_loop(Q_max)
     assert all(active[50:200])
     assert np.array_equal(nus[50], nus[199])  # frozen, not integrating K2 H each day
-    assert np.abs(nus[199]).max() < 0.1 * 150 * DAY * SI["K2"][0]
-    assert not active[-1] and np.abs(sigma).max() < 1e3
+    # l = -1 (a2 = 0): a step that is not frozen moves each nu by exactly H K2 sign(sigma),
+    # so nu holds at most what the steps before the limit engaged integrated (+1: the
+    # step in which it engaged)
+    free_steps = 1 + sum(not a for a in active[:200])
+    assert np.abs(nus[199]).max() <= free_steps * DAY * SI["K2"][0] * (1 + 1e-12)
+    # recovered: the band of the same loop without the limit, from the same start under
+    # the same perturbation (the limit cycle it settles into does not remember the push)
+    _, _, band_unlimited = _pushed_loop(None)
+    assert not active[-1]
+    assert band[-100:].max() == pytest.approx(band_unlimited[-100:].max(), rel=1e-6)

@@ -33,7 +33,7 @@ def test_builtins_load_with_the_paper_settings():
     (GOOD.replace("# top-level", "colour = 'red'"), "colour: unknown field"),
     (GOOD + "colour = 'red'\n", "demand[1].colour: unknown field"),
     (GOOD.replace('"2y"', '"2 parsecs"'), "duration: invalid duration '2 parsecs'"),
-    (GOOD.replace('"2y"', "2"), "duration: expected str, got 2"),
+    (GOOD.replace('"2y"', "2"), 'duration: expected a duration string such as "2y"'),
     (GOOD.replace("# top-level", "ordering = 'random'"), "ordering: expected one of"),
     (GOOD.replace("# top-level", "record_every = 0"), "record_every: must be a positive"),
     (GOOD + "[references.pressure]\nvalues = [[nan]]\ntimes = [0]\nprofile = 'series'\n",

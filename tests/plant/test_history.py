@@ -6,6 +6,8 @@ import pytest
 
 from plant_fmu.model import ReservoirModel
 from plant_fmu.uncontrolled import run_history
+from reservoir.geometry import load_geometry
+from reservoir.parameters import PlantParameters
 from reservoir.production import (
     OBSERVED_EVENTS,
     RESERVOIR_M3_PER_SURFACE_M3,
@@ -14,16 +16,73 @@ from reservoir.production import (
     year_to_seconds,
 )
 
+#: How closely the calibration pins the width of d(x). ``plant_fmu/calibration.py`` bisects
+#: the width over [1, 10] km until the bracket is narrower than tol_km = 0.01 km: ten
+#: halvings leave a bracket of 9 km / 2**10 = 0.0088 km, whose midpoint is within 0.0044 km
+#: of the root; the geometry file then holds that midpoint rounded to 0.01 km (3.57), at
+#: most 0.005 km further. The calibration ran ``run_history(ReservoirModel())``: level 0,
+#: H = max_step = 1 d.
+CALIBRATION_STEP = 86400.0
+WIDTH_TOLERANCE_KM = 9.0 / 2**10 / 2 + 0.005
+
 
 @pytest.fixture(scope="module")
 def history():
-    return run_history(ReservoirModel())
+    return run_history(ReservoirModel())  # the calibration's settings
 
 
-def test_cumulative_events_match_observed_count(history):
-    """The paper: 712 events from Dec 1991 to Jan 2023; the calibrated model within 15 %."""
-    events = history.events_between(*WINDOW)
-    assert events == pytest.approx(OBSERVED_EVENTS, rel=0.15)
+def _events(step=CALIBRATION_STEP, width_scale=1.0):
+    params = PlantParameters(max_step=step, density_width_scale=width_scale)
+    return run_history(ReservoirModel(params), step=step).events_between(*WINDOW)
+
+
+@pytest.fixture(scope="module")
+def width_bracket():
+    """Counts at the calibration's step for the widths w -/+ WIDTH_TOLERANCE_KM."""
+    scale = WIDTH_TOLERANCE_KM / load_geometry().density.width_km
+    return _events(width_scale=1 - scale), _events(width_scale=1 + scale)
+
+
+def test_cumulative_events_match_observed_count_within_the_bisection_tolerance(
+        history, width_bracket):
+    """The paper: 712 events from Dec 1991 to Jan 2023. The count grows monotonically with
+    the width w, so "w is the root within WIDTH_TOLERANCE_KM" means exactly that 712 lies
+    between the counts at w -/+ that tolerance (about +-2 events, 0.3 %, here)."""
+    below, above = width_bracket
+    assert below < OBSERVED_EVENTS < above
+    assert below < history.events_between(*WINDOW) < above
+
+
+@pytest.fixture(scope="module")
+def step_ladder(history):
+    """Counts with the sub-step equal to H (max_step = H) for H = 8, 4, 2, 1 d."""
+    coarse = [_events(step=k * CALIBRATION_STEP) for k in (8, 4, 2)]
+    return np.array(coarse + [history.events_between(*WINDOW)])
+
+
+def test_event_count_converges_at_first_order_in_the_step(step_ladder):
+    """Backward Euler (the pressure, and the u_t that drives the exact logistic update) is
+    first order, so each halving of H removes about half of the remaining error: the
+    differences between successive counts keep one sign and shrink by a factor 2 (a
+    little more before the asymptotic range, never much less; 1.9 leaves 5 % for it)."""
+    differences = -np.diff(step_ladder)
+    assert np.all(differences > 0) or np.all(differences < 0)
+    assert np.all(differences[:-1] / differences[1:] > 1.9)
+
+
+def test_time_step_error_is_negligible_against_the_calibration_tolerance(step_ladder,
+                                                                        width_bracket):
+    """The time-step error of the calibrated count, estimated by Richardson extrapolation at
+    first order (e(H) ~ C H, so e(1 d) ~ N(2 d) - N(1 d); conservative since the observed
+    order is >= 1), must be below 1 % of the count band the width tolerance allows: then
+    the calibrated width does not depend on the step it was fitted at. The extrapolated
+    H -> 0 count must still lie in that band around 712."""
+    below, above = width_bracket
+    band = min(OBSERVED_EVENTS - below, above - OBSERVED_EVENTS)
+    step_error = abs(step_ladder[-2] - step_ladder[-1])
+    assert step_error < 0.01 * band
+    converged = 2 * step_ladder[-1] - step_ladder[-2]
+    assert below < converged < above
 
 
 def test_average_pressure_declines_as_in_the_paper(history):

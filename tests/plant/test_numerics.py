@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import eigh
+from scipy.sparse.linalg import eigsh
 from skfem import Basis, ElementTriP1, Functional
 
 from plant_fmu.model import PlantState, ReservoirModel
@@ -38,46 +39,82 @@ def test_mass_balance_to_round_off():
 
 
 def test_relaxes_to_conserved_mean_without_flow():
+    """Without flow, backward Euler with a fixed sub-step dt multiplies the component of
+    u - mean along each generalised eigenvector K v = lam M v by (1 + c lam dt)^-1 per
+    sub-step, and keeps the mean. The model must follow that modal solution, computed
+    here from a dense eigendecomposition of its M and K, to round-off: at most one ulp
+    of the mean pressure per sub-step, accumulated linearly (the scheme contracts every
+    non-constant mode, so round-off is never amplified). After 10 years the slowest
+    mode has decayed by (1 + c lam_2 dt)^-N ~ 4e-16, so the field is uniform to that
+    same round-off."""
     model = ReservoirModel()
+    p = model.params
     x, y = model.disc.mesh.mesh.p
     u0 = 30e6 + 5e6 * np.cos(np.pi * x / 3e4) * np.sin(np.pi * y / 4e4)
     model.state = PlantState(u=u0, R=model.state.R, events=0.0)
     mean0 = model.mean_pressure()
-    spread0 = np.ptp(u0)
-    for _ in range(40):
-        assert model.step(np.zeros(model.n_wells), 0.25 * YEAR)
+    M, K = model.disc.M.toarray(), model.disc.K.toarray()
+    lam, V = eigh(K, M)  # V^T M V = I; lam[0] = 0 is the constant mode
+    coefficients = V[:, 1:].T @ (M @ (u0 - mean0))
+    H = 0.25 * YEAR
+    n = int(np.ceil(H / p.max_step))  # equal sub-steps of at most max_step
+    dt = H / n
+    ulp = np.finfo(float).eps * mean0
+    for k in range(1, 41):
+        assert model.step(np.zeros(model.n_wells), H)
+        if k in (4, 40):  # 1 and 10 years
+            decay = (1 + p.diffusivity * lam[1:] * dt) ** (-k * n)
+            exact = mean0 + V[:, 1:] @ (coefficients * decay)
+            assert np.abs(model.state.u - exact).max() <= k * n * ulp
+    assert (1 + p.diffusivity * lam[1] * dt) ** (-40 * n) < 1e-15
     assert model.mean_pressure() == pytest.approx(mean0, rel=1e-13)
-    assert np.ptp(model.state.u) < 1e-6 * spread0
-    assert np.allclose(model.state.u, mean0, rtol=1e-9)
+    assert np.ptp(model.state.u) <= 2 * 40 * n * ulp
 
 
 def test_p1_spatial_convergence_rate_is_two(rectangle_geometry):
     """Neumann eigenmode on a rectangle: u = exp(-c k^2 t) cos(k x), k = pi/L.
 
-    The semi-discrete solution is integrated exactly in time (expm), so the error is the
-    P1 spatial error alone; its L2 norm must fall as h^2."""
+    The semi-discrete solution is integrated exactly in time, so the error is the P1
+    spatial error alone; its L2 norm must fall as h^2. Exact in time: the modes of
+    K v = lam M v with c T lam > 40 are damped below e^-40 ~ 4e-18 of the data, so the
+    lowest modes from a sparse shift-invert eigensolver (K is singular: shift below 0)
+    give exp(-c T M^-1 K) u0 to double precision, with no dense eigendecomposition.
+
+    Asserted, as theory gives for smooth solutions (error = C h^2 (1 + O(h))): the fitted
+    order is 2 within 0.05; the order between successive levels approaches 2, its
+    pre-asymptotic deviation shrinking with h (at least by 0.6 per halving, a halving with
+    20 % slack); and the finest error is within a small factor (3) of the P1
+    interpolation error of the same exact solution, the best-approximation scale
+    C h^2 |u|_H2 that a quasi-optimal Galerkin solution cannot be far from."""
     geometry = rectangle_geometry(edge=2.0)
     c = PlantParameters().diffusivity
     L = 20e3
     k = np.pi / L
     T = 1.0 / (c * k**2)  # one e-folding
-    errors = []
+    exact_at_T = np.exp(-c * k**2 * T)
+    errors, interpolation = [], []
     for level in range(4):
         disc = discretize(geometry, level)
         mesh = disc.mesh.mesh
         basis = Basis(mesh, ElementTriP1())
         u0 = np.cos(k * mesh.p[0])
-        lam, V = eigh(disc.K.toarray(), disc.M.toarray())  # V^T M V = I
-        uT = V @ (np.exp(-c * T * lam) * (V.T @ (disc.M @ u0)))
+        lam, V = eigsh(disc.K, k=min(60, mesh.p.shape[1] - 2), M=disc.M, sigma=-k**2)
+        assert c * T * lam.max() > 40  # every mode left out is negligible
+        uT = V @ (np.exp(-c * T * lam) * (V.T @ (disc.M @ u0)))  # V^T M V = I
 
         @Functional
         def squared_error(w):
-            return (w["uh"] - np.exp(-c * k**2 * T) * np.cos(k * w.x[0])) ** 2
+            return (w["uh"] - exact_at_T * np.cos(k * w.x[0])) ** 2
 
         errors.append(np.sqrt(squared_error.assemble(basis, uh=basis.interpolate(uT))))
+        interpolation.append(np.sqrt(squared_error.assemble(
+            basis, uh=basis.interpolate(exact_at_T * u0))))
     h = 0.5 ** np.arange(4)
     slope = np.polyfit(np.log(h), np.log(errors), 1)[0]
-    assert slope == pytest.approx(2.0, abs=0.15), (errors, slope)
+    assert slope == pytest.approx(2.0, abs=0.05), (errors, slope)
+    deviation = np.abs(np.log2(np.array(errors[:-1]) / errors[1:]) - 2.0)
+    assert np.all(deviation[1:] <= 0.6 * deviation[:-1]), (errors, deviation)
+    assert errors[-1] <= 3 * interpolation[-1], (errors, interpolation)
 
 
 @pytest.mark.parametrize("u_rate", [-2e-7, 0.0, 3e-7])  # Pa/s: strong extraction to injection
@@ -126,8 +163,15 @@ def test_rate_stays_positive_and_finite_under_extreme_flow(Q_total):
     R = model.state.R
     assert np.all(np.isfinite(R)) and np.all(R > 0)
     if Q_total < 0:  # saturates at the logistic ceiling alpha/gamma2, never beyond
+        # One more day (one sub-step, so u_t = du/dt is that of the logistic update):
+        # alpha = gamma2 R* - gamma1 u_t >= 0.02 /s here, so over the day the exact
+        # logistic reaches its fixed point alpha/gamma2 within e^-(alpha dt) ~ e^-2000.
         p = model.params
-        assert model.mean_rate() > 100 * p.background_rate
+        u = model.state.u
+        assert model.step(Q, p.max_step)
+        alpha = p.gamma2 * p.background_rate - model.gamma1 * (model.state.u - u) / p.max_step
+        assert np.all(alpha * p.max_step > 100)
+        assert model.state.R == pytest.approx(alpha / p.gamma2, rel=1e-12)
 
 
 def test_substeps_make_accuracy_independent_of_communication_step():

@@ -37,7 +37,8 @@ def _one_line(r, *fragments):
 
 
 @pytest.mark.parametrize("extra,files,fragments", [
-    ('step = 30', {}, ["mine.toml", "step: expected str, got 30"]),
+    ('step = 30', {}, ["mine.toml", 'step: expected a duration string such as "30y", "30d"']),
+    ('transient = 2', {}, ["mine.toml", 'transient: expected a duration string such as "2y"']),
     ('geometry = "geo.toml"', {"geo.toml": "outline = [[0, 0], [1, 0]]\n"},
      ["geo.toml: outline: needs at least 3 vertices"]),
     ('geometry = "geo.toml"', {"geo.toml": DEFAULT_GEOMETRY.read_text() + "\n# edited\n"},

@@ -18,14 +18,29 @@ CYCLE = textwrap.dedent("""
     import json, resource, sys
     from cosim.fmu_instance import FmuInstance
     path, n = sys.argv[1], int(sys.argv[2])
+
+    def started(name):
+        inst = FmuInstance(path, name)
+        inst.setup(0.0); inst.enter_initialization(); inst.exit_initialization()
+        inst.step(0.0, 86400.0)
+        return inst
+
+    def current_kb():
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * resource.getpagesize() // 1024
+
+    # what one more live instance costs once the first has loaded everything shared
+    first = started("first")
+    before = current_kb()
+    second = started("second")
+    instance_kb = current_kb() - before
+    second.close(); first.close()
     rss, paths = [], []
     for i in range(n):
-        with FmuInstance(path, f"i{i}") as inst:
-            inst.setup(0.0); inst.enter_initialization(); inst.exit_initialization()
-            inst.step(0.0, 86400.0)
+        started(f"i{i}").close()
         rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
         paths.append(len(sys.path))
-    print(json.dumps({"rss_kb": rss, "sys_path": paths}))
+    print(json.dumps({"rss_kb": rss, "sys_path": paths, "instance_kb": instance_kb}))
 """)
 
 
@@ -34,14 +49,21 @@ def test_instantiate_and_free_100_times_in_one_process(fmu, plant_fmu_path,
                                                        controller_fmu_path):
     """pythonfmu issues #213, #228, #222: repeated instantiation in one host. A clean
     exit (no crash at interpreter shutdown), memory that stops growing, and sys.path that
-    does not grow with every instance."""
+    does not grow with every instance.
+
+    "Stops growing" is measured against what the failure would cost: an instance that is
+    not freed keeps what a second live instance adds to the resident set (measured in the
+    same process; about 0.5-0.9 MB here). Over the last 50 cycles the peak resident set
+    may grow by less than a quarter of that per cycle: a leaked instance per cycle is 4x
+    above the bound, allocator churn (a few % of an instance per cycle) well below it."""
     path = plant_fmu_path if fmu == "plant" else controller_fmu_path
     r = subprocess.run([sys.executable, "-c", CYCLE, str(path), "100"], capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
     rss = np.array(out["rss_kb"])
-    assert rss[-1] - rss[49] < 20_000, rss  # < 20 MB over the last 50 instances
+    assert out["instance_kb"] > 0, out["instance_kb"]
+    assert rss[-1] - rss[49] < 50 * out["instance_kb"] / 4, (rss, out["instance_kb"])
     assert out["sys_path"][-1] == out["sys_path"][0]
 
 

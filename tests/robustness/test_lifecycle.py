@@ -7,6 +7,7 @@ instance keeps working: after each case it is reset and runs a valid step.
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from cosim.fmu_instance import FmuCallError, FmuInstance
@@ -27,6 +28,17 @@ ALLOWED = {
     "serialize_state": set(STATES),
     "reset": set(STATES),
 }
+#: the FMI function each case calls, which the refusal must name
+FMI_FUNCTION = {
+    "setup_experiment": "fmi2SetupExperiment",
+    "enter_initialization": "fmi2EnterInitializationMode",
+    "exit_initialization": "fmi2ExitInitializationMode",
+    "do_step": "fmi2DoStep",
+    "terminate": "fmi2Terminate",
+    "get_output": "fmi2GetReal",
+    "set_input": "fmi2SetReal",
+    "set_parameter": "fmi2SetReal",
+}
 FMUS = {
     # name: (output, input, valid parameter change, invalid parameter)
     "plant": ("y_u[1]", "Q[1]", ("thickness", 150.0), ("diffusivity", -1.0)),
@@ -37,6 +49,31 @@ FMUS = {
 @pytest.fixture(scope="module")
 def paths(plant_fmu_path, controller_fmu_path):
     return {"plant": plant_fmu_path, "controller": controller_fmu_path}
+
+
+def _outputs(inst: FmuInstance):
+    return inst.get([v.name for v in inst.description.modelVariables
+                     if v.causality == "output" and v.type == "Real"])
+
+
+def _valid_run(inst: FmuInstance):
+    """Start values, initialization and one day: the outputs."""
+    inst.setup(0.0)
+    inst.enter_initialization()
+    inst.exit_initialization()
+    inst.step(0.0, 86400.0)
+    return _outputs(inst)
+
+
+@pytest.fixture(scope="module")
+def fresh(paths):
+    """What a new instance gives for the valid run: fmi2Reset must return to exactly this
+    (FMI 2.0: the state after fmi2Instantiate, start values included)."""
+    out = {}
+    for fmu, path in paths.items():
+        with FmuInstance(path, fmu) as inst:
+            out[fmu] = _valid_run(inst)
+    return out
 
 
 def _reach(inst: FmuInstance, state: str, bad_parameter) -> None:
@@ -76,26 +113,38 @@ def _do(inst: FmuInstance, call: str, output: str, input_: str, parameter) -> No
     actions[call]()
 
 
+def _names_state(logged: str, state: str) -> bool:
+    if state == "instantiated" and "before fmi2EnterInitializationMode" in logged:
+        return True  # fmi2GetReal before initialization: the state by the call it awaits
+    return f"in the {state} state" in logged
+
+
 @pytest.mark.parametrize("call", sorted(ALLOWED))
 @pytest.mark.parametrize("state", STATES)
 @pytest.mark.parametrize("fmu", sorted(FMUS))
-def test_call_in_state(paths, fmu, state, call):
+def test_call_in_state(paths, fresh, fmu, state, call):
     output, input_, parameter, bad = FMUS[fmu]
     with FmuInstance(paths[fmu], fmu) as inst:
         _reach(inst, state, bad)
         before = len(inst.messages)
         if state in ALLOWED[call]:
-            _do(inst, call, output, input_, parameter)
+            _do(inst, call, output, input_, parameter)  # raises if the FMU logs an error
         else:
             with pytest.raises(FmuCallError) as err:
                 _do(inst, call, output, input_, parameter)
+            # refused by the FMU, as fmi_facade.slave documents: a doStep returns
+            # fmi2Discard, any other call fmi2OK with an error logged (reported as Error)
+            assert err.value.status == ("Discard" if call == "do_step" else "Error")
             logged = " ".join(inst.messages[before:])
-            assert "not allowed" in logged or "cannot be set" in logged or \
-                "invalid parameters" in logged, logged
+            assert FMI_FUNCTION[call] in logged and _names_state(logged, state), logged
+            if call.startswith("set_"):  # which variable, and why it cannot be set now
+                name = input_ if call == "set_input" else parameter[0]
+                assert f"variable {name} " in logged and "cannot be set" in logged, logged
+            if state == "error" and call == "do_step":  # and why it is in that state
+                reason = logged.partition("invalid parameters: ")[2]
+                assert bad[0] in reason, logged
             assert err.value.messages
-        # whatever happened, the instance still works after a reset
+        # whatever happened, a reset gives back a fresh instance: the same outputs, bit for
+        # bit, as a new instance for the same valid run
         inst.reset()
-        inst.setup(0.0)
-        inst.enter_initialization()
-        inst.exit_initialization()
-        inst.step(0.0, 86400.0)
+        assert np.array_equal(_valid_run(inst), fresh[fmu])

@@ -67,12 +67,38 @@ def test_resume_computes_only_missing_samples(quick, fmu_dir, tmp_path):
         sweep(quick, 4, 4, tmp_path, fmu_dir, workers=2)
 
 
+def _wait_until(condition, what: str, procs, timeout: float = 60.0) -> None:
+    """Poll ``condition`` until it holds; fail at once if one of ``procs`` has exited
+    and after ``timeout`` seconds otherwise (a generous deadline: it only bounds a
+    broken start, a working one returns at the first condition that holds)."""
+    import time
+    deadline = time.monotonic() + timeout
+    while not condition():
+        for p in procs:
+            if p.poll() is not None:
+                pytest.fail(f"waiting for {what}: {' '.join(p.args[1:3])} exited with "
+                            f"code {p.returncode}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"waiting for {what}: not within {timeout} s")
+        time.sleep(0.05)
+
+
+def _accepts_connections(port: int) -> bool:
+    import socket
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=1.0):
+            return True
+    except OSError:
+        return False
+
+
 def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, tmp_path):
     """--scheduler: a scheduler and a worker started as a user would, with the dask CLI."""
     import socket
     import subprocess
     import sys
-    import time
+
+    from dask.distributed import Client
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
@@ -82,11 +108,17 @@ def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, 
                                "--dashboard-address", ":0"], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)]
     try:
-        time.sleep(2)
+        # the scheduler is up once its port accepts connections
+        _wait_until(lambda: _accepts_connections(port), "the scheduler's port", procs)
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
                                        address, "--nthreads", "1", "--nworkers", "1",
                                        "--dashboard-address", ":0"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        # and the cluster is usable once the worker has registered with it (else a worker
+        # that failed to start would leave the sweep waiting for ever)
+        with Client(address, timeout=30) as client:
+            _wait_until(lambda: len(client.scheduler_info()["workers"]) >= 1,
+                        "the worker to register", procs)
         result = sweep(quick, 2, 5, tmp_path, fmu_dir, scheduler=address)
         assert result["computed"] == 2 and result["failed"] == 0
     finally:

@@ -1,0 +1,176 @@
+"""Every speed figure the docs quote, measured in one run on this machine, with the
+machine, the date and the commit printed first. Medians of ``--repeat`` interleaved runs.
+
+    python benchmarks/all.py [--repeat 5] [--quick] [--fmus fmus]
+
+1. ``cosim run scenario-1`` as a user runs it (a subprocess; FMUs built, the spin-up
+   cache warm), whole process, and the phases of one run from its summary;
+2. the pure plant step at level 0, the controller law without and with an active rate
+   limit, the closed loop in-process and through the FMUs (us a step), and the FMU
+   boundary's cost a step (the difference);
+3. the per-step cost at refinement levels 2..4 and the growth exponent, quiet and with a
+   second CPU-bound process (another ``cosim run`` in a loop) on the other core;
+4. the monolithic BDF comparison (``benchmarks/monolithic_bdf.py``, 3 years) and the
+   sweep speed-up on 2 workers (``benchmarks/sweep_speedup.py``) unless ``--quick``.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).parent
+DAY = 86400.0
+
+
+def header() -> None:
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, cwd=HERE).stdout.strip() or "unknown"
+    dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True,
+                           cwd=HERE).stdout.strip()
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                if line.startswith("model name")), platform.processor())
+    print(f"# benchmarks/all.py, {dt.datetime.now().isoformat(timespec='seconds')}, commit "
+          f"{commit}{' (with uncommitted changes)' if dirty else ''}")
+    print(f"# {os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, numpy "
+          f"{np.__version__}, OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '-')}")
+
+
+def per_call(f, n: int) -> float:
+    f()
+    t = time.perf_counter()
+    for _ in range(n):
+        f()
+    return (time.perf_counter() - t) / n
+
+
+def median(f, repeat: int) -> float:
+    return statistics.median(f() for _ in range(repeat))
+
+
+def whole_run(fmus: Path, repeat: int) -> None:
+    import json
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "cosim.cli", "run", "--quiet", "--fmus", str(fmus),
+               "--out", tmp]
+        subprocess.run(cmd, check=True, capture_output=True)  # builds, fills the cache
+
+        def once():
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            return time.perf_counter() - t
+        walls = [once() for _ in range(repeat)]
+        s = json.loads((Path(tmp) / "summary.json").read_text())
+    print(f"1. cosim run scenario-1 (31 y, H = 1 d, FMUs built, cache warm): median "
+          f"{statistics.median(walls):.2f} s of {repeat} (min {min(walls):.2f})")
+    print(f"   last run's phases: loop {s['wall_time_loop_s']:.2f} s, spin-up "
+          f"{s['wall_time_spin_up_s']:.2f} s (0 on a cache hit); the rest is start-up, "
+          f"results.csv and the plots")
+
+
+def step_costs(fmus: Path, repeat: int) -> None:
+    from controller_fmu.configure import build_law
+    from controller_fmu.law import SampledSuperTwisting
+    from cosim import closed_loop
+    from cosim.scenario import load_scenario
+    from cosim.simulation import simulate
+    from plant_fmu.model import ReservoirModel
+    from reservoir.parameters import PlantParameters
+    model = ReservoirModel(PlantParameters())
+    Q = np.full(model.n_wells, -3.0)
+    plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
+    setup = closed_loop.prepare(load_scenario("scenario-1"))
+    rng = np.random.default_rng(0)
+    sigmas = rng.normal(0, 1e5, (64, setup.W.shape[1] and 6))
+    D = np.array([-1.5])
+
+    def law_cost(params):
+        c = SampledSuperTwisting(build_law(params))
+        c.start(sigmas[0], D)
+        k = iter(range(10**9))
+        return median(lambda: per_call(lambda: c.step(DAY, sigmas[next(k) % 64], D), 3000),
+                      repeat)
+    free = law_cost(setup.controller_params)
+    limited_params = dict(setup.controller_params, rate_limit=1, Q_max=1.0)
+    limited = law_cost(limited_params)
+    s = replace(load_scenario("scenario-1").with_options(duration=2 * 365.25 * DAY),
+                spin_up=False)
+    loop = {e: median(lambda e=e: simulate(s, engine=e, fmus=fmus, record=False)
+                      .summary["wall_time_steps_s"] / s.n_steps, repeat)
+            for e in ("inprocess", "fmu")}
+    print(f"2. level 0, us a step (median of {repeat}): plant {plant * 1e6:.1f}; law "
+          f"{free * 1e6:.1f}, with the rate limit active {limited * 1e6:.1f}")
+    print(f"   closed loop in-process {loop['inprocess'] * 1e6:.1f}, through the FMUs "
+          f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
+          f" a step, ratio {loop['fmu'] / loop['inprocess']:.2f}")
+
+
+def scaling(fmus: Path, levels, loaded: bool) -> None:
+    from cosim.scenario import load_scenario
+    from cosim.simulation import simulate
+    from plant_fmu.model import ReservoirModel
+    from reservoir.parameters import PlantParameters
+    load = None
+    if loaded:
+        loop = (f"import subprocess, sys\nwhile True: subprocess.run([sys.executable, '-m', "
+                f"'cosim.cli', 'run', '--quiet', '--no-plots', '--fmus', {str(fmus)!r}, "
+                f"'--out', {tempfile.mkdtemp()!r}])")
+        load = subprocess.Popen([sys.executable, "-c", loop], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        time.sleep(3)
+    try:
+        rows = []
+        for level in levels:
+            s = replace(load_scenario("scenario-1").with_options(
+                duration=60 * DAY, overrides={"plant": {"refinement": level}}), spin_up=False)
+            elements = ReservoirModel(PlantParameters(refinement=level)).disc.mesh.mesh.t.shape[1]
+            cost = simulate(s, fmus=fmus, record=False).summary["wall_time_steps_s"] / s.n_steps
+            rows.append((elements, cost))
+        p = np.polyfit(np.log([r[0] for r in rows]), np.log([r[1] for r in rows]), 1)[0]
+        costs = ", ".join(f"{e} elements {c * 1e3:.2f} ms" for e, c in rows)
+        print(f"3. {'with a second cosim run on the other core' if loaded else 'quiet'}: "
+              f"{costs}; growth exponent {p:.2f}")
+    finally:
+        if load:
+            load.kill()
+            load.wait()
+
+
+def scripts(fmus: Path) -> None:
+    for script, args in (("monolithic_bdf.py", ["--years", "3", "--fmus", str(fmus)]),
+                         ("sweep_speedup.py", ["--fmus", str(fmus)])):
+        print(f"4. python benchmarks/{script} {' '.join(args)}", flush=True)
+        out = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True,
+                             text=True)
+        print("   " + (out.stdout or out.stderr).strip().replace("\n", "\n   "))
+
+
+def main(argv=None) -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--repeat", type=int, default=5)
+    a.add_argument("--quick", action="store_true", help="skip the long parts 3 and 4")
+    a.add_argument("--fmus", type=Path, default=Path("fmus"))
+    args = a.parse_args(argv)
+    from cosim.fmus import build_fmus
+    build_fmus(args.fmus)
+    header()
+    whole_run(args.fmus, args.repeat)
+    step_costs(args.fmus, args.repeat)
+    if not args.quick:
+        for loaded in (False, True):
+            scaling(args.fmus, (2, 3, 4), loaded)
+        scripts(args.fmus)
+
+
+if __name__ == "__main__":
+    main()
