@@ -19,11 +19,17 @@ DESCRIPTION = ("Sampled MIMO super-twisting output-feedback controller with dema
                "(induced-seismicity control, eq:Qr)")
 
 
-def build_controller_fmu(out_dir: str | Path, force: bool = False) -> Path:
-    """``out_dir/SuperTwistingController.fmu``, reused when its fingerprint matches."""
+def build_controller_fmu(out_dir: str | Path, force: bool = False, geometry=None) -> Path:
+    """``out_dir/SuperTwistingController.fmu``, reused when its fingerprint matches;
+    ``geometry``: a geometry file other than the installed one (the FMU carries it)."""
+    from reservoir.regions import output_regions
+    regions, raw, identifier = output_regions(), None, MODEL_IDENTIFIER
+    if geometry is not None and output_regions(str(geometry)).digest != regions.digest:
+        regions, raw = output_regions(str(geometry)), Path(geometry).read_bytes()
+        identifier = f"{MODEL_IDENTIFIER}_{regions.digest[:8]}"  # cosim.fmus.model_identifier
+
     def table():
         from .table import controller_table  # needs the geometry: import only to build
-        return controller_table()
-    from reservoir.regions import output_regions
-    return build_if_stale("controller_fmu.fmu", MODEL_IDENTIFIER, table, DESCRIPTION,
-                          PACKAGES, out_dir, force, output_regions().digest)
+        return controller_table(regions)
+    return build_if_stale("controller_fmu.fmu", identifier, table, DESCRIPTION,
+                          PACKAGES, out_dir, force, regions.digest, raw)

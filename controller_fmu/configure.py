@@ -22,8 +22,8 @@ from .nominal import check_constants, nominal_B0
 from .table import controller_table
 
 
-def default_parameters() -> dict[str, float]:
-    return {v.name: float(v.start) for v in controller_table().rows
+def default_parameters(regions: OutputRegions | None = None) -> dict[str, float]:
+    return {v.name: float(v.start) for v in controller_table(regions).rows
             if v.causality == "parameter"}
 
 
@@ -46,12 +46,27 @@ def build_law(parameters: Mapping[str, float],
     l = p("l")
     if not (np.isfinite(l) and -1.0 <= l <= 0.0):
         raise ValueError(f"l must lie in [-1, 0] (eq:Q), got {l!r}")
-    K1, K2 = gains_to_si([p(f"K1[{i + 1}]") for i in range(m)],
-                         [p(f"K2[{i + 1}]") for i in range(m)], l,
-                         p("gain_pressure_unit"), p("gain_time_unit"))
+    with np.errstate(all="ignore"):  # float64: an overflow is caught below, by name
+        K1, K2 = gains_to_si([p(f"K1[{i + 1}]") for i in range(m)],
+                             [p(f"K2[{i + 1}]") for i in range(m)], l,
+                             np.float64(p("gain_pressure_unit")), np.float64(p("gain_time_unit")))
+    given = np.array([p(f"K{k}[{i + 1}]") for k in (1, 2) for i in range(m)])
+    converted = np.concatenate([K1, K2])
+    if np.all(given > 0) and not np.all(np.isfinite(converted) & (converted > 0)):
+        raise ValueError(f"gain_pressure_unit = {p('gain_pressure_unit')!r} Pa and "
+                         f"gain_time_unit = {p('gain_time_unit')!r} s turn K1, K2 into gains "
+                         f"that are not finite positive numbers in SI units")
     rate_limit = p("rate_limit")
     if rate_limit not in (0, 1):
         raise ValueError(f"rate_limit must be 0 or 1, got {rate_limit!r}")
+    # validated even where unused, so that a bad value is never silently kept
+    Q_max = p("Q_max")
+    if not (np.isfinite(Q_max) and Q_max > 0):
+        raise ValueError(f"Q_max must be positive and finite, got {Q_max!r}")
+    bad = [f"W[{r + 1},{j + 1}]" for r in range(N_R_MAX) for j in range(n)
+           if not np.isfinite(p(f"W[{r + 1},{j + 1}]"))]
+    if bad:
+        raise ValueError(f"{bad[0]} = {p(bad[0])!r} is not finite")
     W = np.array([[p(f"W[{r + 1},{j + 1}]") for j in range(n)] for r in range(int(n_demand))])
     return SuperTwistingLaw(B0, K1, K2, l, W.reshape(int(n_demand), n),
-                            p("Q_max") if rate_limit else None)
+                            Q_max if rate_limit else None)

@@ -40,10 +40,22 @@ from .table import controller_table
 class SuperTwistingController(TableSlave):
     TABLE = controller_table()
     DIGEST = output_regions().digest
+    REGIONS = output_regions()
+
+    @classmethod
+    def for_geometry(cls, raw: str | bytes) -> type:
+        """This facade for the geometry file whose text is ``raw`` (an FMU built for a
+        geometry other than the installed one carries it in its script)."""
+        from reservoir.geometry import parse_geometry
+        from reservoir.regions import regions_of
+        raw = raw.encode("utf-8") if isinstance(raw, str) else raw
+        regions = regions_of(parse_geometry(raw))
+        return type(cls.__name__, (cls,), {"TABLE": controller_table(regions),
+                                           "DIGEST": regions.digest, "REGIONS": regions})
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        t, regions = self.TABLE, output_regions()
+        t, regions = self.TABLE, self.REGIONS
         self.regions = regions
         self._vr = {name: np.array(t.vrs(name)) for name in
                     ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}

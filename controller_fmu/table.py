@@ -26,9 +26,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from fmi_facade.variables import Var, VariableTable, vector
+from fmi_facade.variables import POSITIVE, Var, VariableTable, vector
 from reservoir.parameters import PlantParameters
-from reservoir.regions import N_R_MAX, output_regions
+from reservoir.regions import N_R_MAX, OutputRegions, output_regions, regions_by_digest
 
 from .gains import PAPER_PRESSURE_UNIT, PAPER_TIME_UNIT, PaperGains
 from .nominal import nominal_B0
@@ -38,10 +38,14 @@ from .weights import optimise_weights, scenario_pattern
 R_BOUND_IN_BACKGROUND_RATES = 100.0
 
 
-@lru_cache(maxsize=1)
-def default_weights() -> np.ndarray:
+def default_weights(regions: OutputRegions | None = None) -> np.ndarray:
     """(N_R_MAX, n): the optimised Scenario 1 row, then a zero row (unused by default)."""
-    regions = output_regions()
+    return _default_weights((regions or output_regions()).digest)
+
+
+@lru_cache(maxsize=4)
+def _default_weights(digest: str) -> np.ndarray:
+    regions = regions_by_digest(digest)
     plant, gains = PlantParameters(), PaperGains()
     B0 = nominal_B0(regions, gains.beta0_ratio * plant.compressibility, plant.thickness)
     W = np.zeros((N_R_MAX, regions.n))
@@ -54,9 +58,14 @@ def inputs_of_region(i: int, m_u: int) -> tuple[str, ...]:
     return (f"y_u[{i + 1}]", f"r_u[{i + 1}]") if i < m_u else ("y_R[1]", "r_R[1]")
 
 
-@lru_cache(maxsize=1)
-def controller_table() -> VariableTable:
-    regions = output_regions()
+def controller_table(regions: OutputRegions | None = None) -> VariableTable:
+    """The table for ``regions`` (default: the installed geometry's)."""
+    return _controller_table((regions or output_regions()).digest)
+
+
+@lru_cache(maxsize=4)
+def _controller_table(digest: str) -> VariableTable:
+    regions = regions_by_digest(digest)
     m, n, m_u = regions.m, regions.n, regions.m - 1
     plant, gains = PlantParameters(), PaperGains()
     pu = regions.names[:m_u]
@@ -109,36 +118,38 @@ def controller_table() -> VariableTable:
 
     rows += [param(f"K1[{i + 1}]", "1", f"K1 diagonal entry {i + 1} in the normalised form "
                    f"(eq:Qr, eq:ks; see gain_pressure_unit, gain_time_unit)", gains.K1,
-                   min=0.0) for i in range(m)]
+                   min=POSITIVE) for i in range(m)]
     rows += [param(f"K2[{i + 1}]", "1", f"K2 diagonal entry {i + 1} in the normalised form "
-                   f"(eq:Qr, eq:ks)", gains.K2, min=0.0) for i in range(m)]
+                   f"(eq:Qr, eq:ks)", gains.K2, min=POSITIVE) for i in range(m)]
     rows += [
         param("l", "1", "exponent parameter l of eq:Q: -1 super-twisting, 0 linear PI",
               gains.l, min=-1.0, max=0.0),
         param("gain_pressure_unit", "Pa", "pressure unit P of the normalised gains: "
-              "K1_SI = K1 P^(1-1/(1-l)) / T", PAPER_PRESSURE_UNIT, display_unit="MPa", min=0.0),
+              "K1_SI = K1 P^(1-1/(1-l)) / T", PAPER_PRESSURE_UNIT, display_unit="MPa",
+              min=POSITIVE),
         param("gain_time_unit", "s", "time unit T of the normalised gains: "
-              "K2_SI = K2 P^(1-(1+l)/(1-l)) / T^2", PAPER_TIME_UNIT, display_unit="d", min=0.0),
+              "K2_SI = K2 P^(1-(1+l)/(1-l)) / T^2", PAPER_TIME_UNIT, display_unit="d",
+              min=POSITIVE),
         param("beta0", "1/Pa", "nominal compressibility beta0 in B0 (eq:B01)",
-              gains.beta0_ratio * plant.compressibility, display_unit="1/MPa", min=0.0),
+              gains.beta0_ratio * plant.compressibility, display_unit="1/MPa", min=POSITIVE),
         param("beta", "1/Pa", "compressibility assumed for the plant; checked beta0 < 2 beta "
-              "(eq:constants)", plant.compressibility, display_unit="1/MPa", min=0.0),
+              "(eq:constants)", plant.compressibility, display_unit="1/MPa", min=POSITIVE),
         param("thickness", "m", "reservoir thickness h: V_i = h A_i in B0 (appendix B)",
-              plant.thickness, min=0.0),
+              plant.thickness, min=POSITIVE),
         param("gamma10", "1/Pa", "nominal gamma1 in sigma_R (eq:error)",
-              gains.gamma10_per_mpa / PAPER_PRESSURE_UNIT, display_unit="1/MPa", min=0.0),
+              gains.gamma10_per_mpa / PAPER_PRESSURE_UNIT, display_unit="1/MPa", min=POSITIVE),
         param("R0star", "1/s", "nominal background rate R*0 in sigma_R (eq:error)",
-              plant.background_rate, display_unit="events/yr", min=0.0),
+              plant.background_rate, display_unit="events/yr", min=POSITIVE),
         param("gamma1_max", "1/Pa", "upper bound gamma1^M of gamma1, for eq:constants",
-              plant.gamma1_max, display_unit="1/MPa", min=0.0),
+              plant.gamma1_max, display_unit="1/MPa", min=POSITIVE),
         param("R_bound", "1/s", "assumed upper bound of the seismicity rate in the well "
               "supports of the SR region, for eq:constants",
               R_BOUND_IN_BACKGROUND_RATES * plant.background_rate, display_unit="events/yr",
-              min=0.0),
+              min=POSITIVE),
         param("n_demand", "1", f"number of demand rows used, 0..{N_R_MAX} (0: eq:Q)", 1,
               type="Integer", min=0, max=N_R_MAX),
     ]
-    W = default_weights()
+    W = default_weights(regions)
     rows += [param(f"W[{r + 1},{j + 1}]", "1", f"participation of well "
                    f"{regions.well_names[j]} in demand row {r + 1} (eq:restriction)",
                    float(W[r, j])) for r in range(N_R_MAX) for j in range(n)]
@@ -150,6 +161,6 @@ def controller_table() -> VariableTable:
         param("rate_limit", "1", "1: enforce |Q_i| <= Q_max with anti-windup; 0: no limit",
               0, type="Integer", min=0, max=1),
         param("Q_max", "m3/s", "well-rate limit, used when rate_limit = 1", 1.0,
-              display_unit="m3/d", min=0.0),
+              display_unit="m3/d", min=POSITIVE),
     ]
     return VariableTable(rows)

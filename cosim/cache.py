@@ -26,6 +26,7 @@ import numpy as np
 from fmi_facade import state_blob
 from plant_fmu.model import PlantState
 
+from .files import atomic_write
 from .spinup import BASELINE_COLUMNS, BASELINE_UNITS, SpinUp
 from .table import Table
 
@@ -42,10 +43,11 @@ def spin_up_key(setup, engine: str, plant_fmu: Path | None) -> str:
         source = fingerprint(PACKAGES, extra="inprocess")
     from reservoir.regions import output_regions
     key = {"engine": engine, "source": source, "plant": asdict(setup.plant_params),
-           "geometry": output_regions().digest,
+           "geometry": setup.regions.digest if setup.regions else output_regions().digest,
            "production": hashlib.sha256(np.asarray(p.years).tobytes()
                                         + np.asarray(p.bcm_per_year).tobytes()).hexdigest(),
            "spin_up": s.spin_up, "spin_up_step": s.spin_up_step, "t0": setup.t0,
+           "seismicity_start": s.seismicity_start,
            "step": setup.step, "n_steps": setup.n_steps}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
@@ -85,10 +87,7 @@ class SpinUpCache:
             items.update(u=spin.state.u, R=spin.state.R)
         items["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
         self.folder.mkdir(parents=True, exist_ok=True)
-        path = self._path(key)
-        partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-        partial.write_bytes(state_blob.encode(_KIND, _VERSION, items))
-        os.replace(partial, path)
+        atomic_write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
 
 
 def default_cache_dir() -> Path:

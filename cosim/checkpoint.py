@@ -18,13 +18,13 @@ checksummed container of :mod:`fmi_facade.state_blob`.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from fmi_facade import state_blob
 
+from .files import atomic_write
 from .observers import CsvObserver, Observer, RunInfo
 
 CHECKPOINT, RUN = "checkpoint.bin", "run.json"
@@ -35,21 +35,13 @@ class CheckpointError(ValueError):
     """A checkpoint or run folder that cannot be resumed; the message names the file."""
 
 
-def _durable_replace(partial: Path, path: Path) -> None:
-    with open(partial, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(partial, path)
-
-
 def save(out_dir: Path, meta: dict, states: dict[str, bytes],
          arrays: dict[str, np.ndarray]) -> None:
     items = {"meta": np.frombuffer(json.dumps(meta).encode(), np.uint8)}
     items.update({f"state:{k}": np.frombuffer(v, np.uint8) for k, v in states.items()})
     items.update({f"array:{k}": v for k, v in arrays.items()})
-    path = Path(out_dir) / CHECKPOINT
-    partial = path.with_name(path.name + ".partial")
-    partial.write_bytes(state_blob.encode(_KIND, _DIGEST, items))
-    _durable_replace(partial, path)
+    atomic_write(Path(out_dir) / CHECKPOINT, state_blob.encode(_KIND, _DIGEST, items),
+                 durable=True)
 
 
 def load(out_dir: Path) -> tuple[dict, dict[str, bytes], dict[str, np.ndarray]] | None:
@@ -70,9 +62,7 @@ def load(out_dir: Path) -> tuple[dict, dict[str, bytes], dict[str, np.ndarray]] 
 def write_run(out_dir: Path, run: dict) -> None:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    partial = out_dir / (RUN + ".partial")
-    partial.write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
-    _durable_replace(partial, out_dir / RUN)
+    atomic_write(out_dir / RUN, json.dumps(run, indent=2) + "\n", durable=True)
 
 
 def read_run(out_dir: Path) -> dict:

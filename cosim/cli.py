@@ -75,11 +75,13 @@ def _say(text: str) -> None:
     print(f"cosim: {text}", file=sys.stderr, flush=True)
 
 
-def _fmus_ready(args, names=None) -> None:
+def _fmus_ready(args, names=None, geometry=None) -> None:
     """Build what is stale before anything runs, and say so: the first build takes
-    seconds, and a silent terminal looks hung."""
+    seconds, and a silent terminal looks hung. ``geometry``: the scenario's, if it names
+    one (its FMUs are built and cached per geometry)."""
     from .fmus import CLOSED_LOOP, locate_fmus
-    locate_fmus(args.fmus, not args.no_build, names or CLOSED_LOOP, announce=_say)
+    locate_fmus(args.fmus, not args.no_build, names or CLOSED_LOOP, announce=_say,
+                geometry=geometry)
 
 
 def _cache(args):
@@ -99,8 +101,10 @@ def _checked(scenario) -> None:
 
 
 def cmd_build(args) -> int:
-    from .fmus import build_fmus
-    for path in build_fmus(args.out, force=args.force, announce=_say):
+    # The plant and the controller: the FMUs a user drops into a tool. ScenarioSignals is
+    # only meaningful with a scenario's table, so `cosim ssp` builds it into the SSP.
+    from .fmus import CLOSED_LOOP, build_fmus
+    for path in build_fmus(args.out, force=args.force, names=CLOSED_LOOP, announce=_say):
         print(path)
     return 0
 
@@ -118,7 +122,7 @@ def cmd_run(args) -> int:
         every = parse_duration(args.checkpoint_every, "--checkpoint-every")
     _checked(scenario)
     names = ("ReservoirPlant",) if scenario.kind == "history" else None
-    _fmus_ready(args, names)
+    _fmus_ready(args, names, scenario.geometry)
     progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
     result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)], every,
                       cache=_cache(args))
@@ -153,7 +157,11 @@ def _report(s: dict) -> None:
           f"{s['wall_time_loop_s']:.2f} s (+ {s['wall_time_spin_up_s']:.2f} s spin-up)")
     print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
           f"{s['events_uncontrolled']:.1f}; background rate alone, R* t, "
-          f"{s['events_background']:.1f})")
+          f"{s['events_background']:.1f}; seismicity from the {s['seismicity_start']})")
+    if s.get("events_by_region"):
+        print("  events by region: " + ", ".join(
+            f"{name} {n:.1f}" for name, n in s["events_by_region"].items())
+            + f"; SR-region rate x time {s['sr_region_rate_times_time_events']:.1f}")
     if s["pressure_error_max_after_transient_MPa"] is not None:
         print(f"  max pressure error after the transient "
               f"{s['pressure_error_max_after_transient_MPa']:.3g} MPa; SR deviation "
@@ -162,6 +170,21 @@ def _report(s: dict) -> None:
     print(f"  demand residual max {s['demand_residual_max_relative']:.2g} (relative);"
           f" sum Q - sum D over the run {s['balance_gap_Mm3']:.4g} Mm3; largest |Q| "
           f"{s['well_rate_max_m3_per_s']:.3g} m3/s")
+    _balance_warning(s)
+
+
+def _balance_warning(s: dict) -> None:
+    """Warn on stderr when the wells' total differs from the demand by more than 10 %."""
+    demand, total = s["demand_volume_Mm3"], s.get("physical_total_Mm3")
+    if total is None:
+        return
+    print(f"  sum Q over the run {total:.4g} Mm3 against the demand {demand:.4g} Mm3; net "
+          f"injection while the demand extracts on "
+          f"{100 * s['net_injection_share_while_extracting']:.0f} % of the steps")
+    if abs(total - demand) > 0.1 * abs(demand):
+        print(f"warning: the wells moved {total:.4g} Mm3 where the demand asks "
+              f"{demand:.4g} Mm3 (W is not all ones, so W Q = D leaves sum Q free); the "
+              f"physical demand is not met", file=sys.stderr)
 
 
 def cmd_ssp(args) -> int:
@@ -174,9 +197,26 @@ def cmd_ssp(args) -> int:
     _fmus_ready(args, ALL)
     exp = write_ssp(scenario, Path(args.out), args.fmus, build=False)
     print(f"{args.out}: {scenario.name}, {exp['steps']} steps of {exp['step']:g} s")
-    print(f"  run it: ecos simulate --path {args.out} --stopTime {exp['stop']!r} "
-          f"--stepSize {exp['step']!r} --parameterSet initialValues")
+    print(f"  run it: {_ecos_command()}simulate --path {args.out} --stopTime "
+          f"{exp['stop']!r} --stepSize {exp['step']!r} --parameterSet initialValues")
     return 0
+
+
+def _ecos_command() -> str:
+    """How to start ecos here: ``ecos`` on PATH, else the binary inside the ecospy wheel,
+    which installs none on PATH and ships it without its executable bit."""
+    import os
+    import shutil
+    if shutil.which("ecos"):
+        return "ecos "
+    try:
+        import ecospy
+    except ImportError:
+        return "ecos "  # not installed here: pip install ecospy (needs Debian's libtbb12)
+    binary = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    if not binary.is_file():
+        return "ecos "
+    return f"{binary} " if os.access(binary, os.X_OK) else f"chmod +x {binary} && {binary} "
 
 
 def cmd_sweep(args) -> int:
@@ -212,6 +252,66 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ValueError("cosim study needs dask.distributed: pip install "
+                         "'induced-seismicity-cosim[sweep]'") from None
+    from .folder import check_writable
+    from .study import DEFAULT_LIMITS, rate_limit_study
+    scenario = load(args)
+    if scenario.kind != "closed-loop":
+        raise ValueError(f"{scenario.name}: only closed-loop scenarios are studied")
+    limits = [float(x) for x in args.limits.split(",")] if args.limits else DEFAULT_LIMITS
+    if any(not q > 0 for q in limits):
+        raise ValueError(f"--limits {args.limits!r}: every Q_max must be positive")
+    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-rate-limit"))
+    _checked(scenario)
+    _fmus_ready(args, None, scenario.geometry)
+    if args.reference:  # the paper-literal run may use another geometry
+        from .scenario import load_scenario
+        _fmus_ready(args, None, load_scenario(args.reference).geometry)
+    progress = Progress("rate-limit", not args.quiet and sys.stderr.isatty() or args.progress)
+    st = rate_limit_study(scenario, limits, out, args.fmus, args.reference or None,
+                          args.workers, args.scheduler, progress, build=False)
+    print(f"{scenario.name}: {len(limits)} limits in {st['wall_time_s']:.1f} s "
+          f"(uncontrolled {st['uncontrolled_events']:.1f} events, R* t "
+          f"{st['background_events']:.1f})")
+    print(f"  {'Q_max [m3/s]':>12} {'events':>8} {st['sr_region'] + ' share':>22} "
+          f"{'e max [MPa]':>12} {'|Q| max':>8}")
+    for p in [dict(st["unlimited"], Q_max_m3_per_s=float("inf"))] + st["points"]:
+        if p.get("error"):
+            print(f"  {p['Q_max_m3_per_s']:12g} failed: {p['error']}")
+        else:
+            print(f"  {p['Q_max_m3_per_s']:12g} {p['events']:8.1f} {p['events_sr_region']:22.2f}"
+                  f" {_g(p['pressure_error_max_MPa']):>12} {p['well_rate_max_m3_per_s']:8.3g}")
+    print(f"results in {out}/ (study.json, rate-limit.png)")
+    return 0
+
+
+def _g(value) -> str:
+    """A number for a table, or '-' where none was measured (a run shorter than its
+    transient has no pressure error after it)."""
+    return "-" if value is None else f"{value:.3g}"
+
+
+def cmd_report(args) -> int:
+    from .folder import check_writable
+    from .report import report
+    out = check_writable(Path(args.out))
+    from .fmus import CLOSED_LOOP, locate_fmus
+    from .scenario import load_scenario
+    for name in ("scenario-1", "scenario-1-feasible"):
+        locate_fmus(args.fmus, not args.no_build, CLOSED_LOOP, announce=_say,
+                    geometry=load_scenario(name).geometry)
+    n = report(out, args.fmus, _levels(args.levels), not args.no_study,
+               workers=args.workers, progress=not args.quiet)
+    total = sum(n["costs_s"].values())
+    print(f"report in {out}/report.md ({total:.0f} s; figures beside it)")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .result import Result
     folder = Path(args.results)
@@ -229,10 +329,12 @@ def cmd_reference(args) -> int:
 
 def cmd_list(args) -> int:
     from .scenario import DEFAULT_SCENARIO, builtin_scenarios, load_scenario
-    for name, path in builtin_scenarios().items():
+    builtins = builtin_scenarios()
+    width = max(map(len, builtins))
+    for name, path in builtins.items():
         s = load_scenario(path)
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
-        print(f"{name:12s} {s.description}{mark}")
+        print(f"{name:{width}s}  {s.description}{mark}")
     return 0
 
 
@@ -305,8 +407,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True)
 
-    b = sub.add_parser("build", help="write ReservoirPlant.fmu, SuperTwistingController.fmu "
-                                     "and ScenarioSignals.fmu (the three FMUs)")
+    b = sub.add_parser("build", help="write ReservoirPlant.fmu and SuperTwistingController.fmu "
+                                     "(cosim ssp builds ScenarioSignals.fmu)")
     b.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, help="folder (default: fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
@@ -378,18 +480,71 @@ def parser() -> argparse.ArgumentParser:
     _scenario_options(c)
     c.add_argument("--levels", default="0-3", help="refinement levels, e.g. 0-3 or 0,1,2")
     c.set_defaults(func=cmd_convergence)
+
+    st = sub.add_parser("study", help="trade-off studies on the Dask sweep machinery")
+    studies = st.add_subparsers(dest="study", required=True)
+    rl = studies.add_parser("rate-limit", help="events and pressure error against the "
+                                               "well-rate limit Q_max (rate_limit on)")
+    _scenario_options(rl)
+    rl.add_argument("--limits", help="comma-separated Q_max values [m3/s] (default "
+                                     "0.1,0.3,1,3,10,30,100)")
+    rl.add_argument("--reference", default="scenario-1",
+                    help="the paper-literal reference run (default scenario-1; '' for none)")
+    rl.add_argument("--scheduler", help="address of a dask scheduler (default: local cluster)")
+    rl.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    rl.add_argument("--out", help="output folder (default results/SCENARIO-rate-limit)")
+    _fmu_options(rl)
+    rl.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    rl.set_defaults(func=cmd_study)
+
+    rp = sub.add_parser("report", help="redraw the paper's section-4 figures and write "
+                                       "report.md (paper against ours)")
+    rp.add_argument("--out", default="results/report", help="folder (default results/report)")
+    rp.add_argument("--levels", default="0-2", help="mesh levels of fig:convergence "
+                                                    "(default 0-2)")
+    rp.add_argument("--no-study", action="store_true", help="skip the rate-limit study")
+    rp.add_argument("--workers", type=int, help="workers of the rate-limit study")
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _fmu_options(rp)
+    rp.set_defaults(func=cmd_report)
+
+    rt = sub.add_parser("retarget", help="point built FMUs at another Python for hosts that "
+                                         "are not Python programs (resources/python.txt)")
+    rt.add_argument("fmus", nargs="+", type=Path, help="FMU files")
+    rt.add_argument("--python", required=True, type=Path,
+                    help="the interpreter; it must be the build's Python version and import "
+                         "numpy, scipy, scikit-fem and pythonfmu")
+    rt.set_defaults(func=cmd_retarget)
     return p
 
 
+def cmd_retarget(args) -> int:
+    from fmi_facade.build import retarget
+    for fmu in args.fmus:
+        retarget(fmu, args.python)
+        print(f"{fmu}: runs on {args.python} in hosts that are not Python programs")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    import signal
+
+    from .interrupt import Interrupted, install
+    args = None
     try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("cosim: interrupted", file=sys.stderr)
-        return 130
+        with install() as guard:  # Ctrl-C and SIGTERM: see cosim.interrupt
+            args = parser().parse_args(argv)
+            return args.func(args)
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        # an explicit checkpoint keeps its partial results; nothing else stays half-written
+        checkpointed = getattr(args, "func", None) is cmd_resume \
+            or bool(getattr(args, "checkpoint_every", None))
+        guard.remove_partials(keep_names=["results.csv.partial"] if checkpointed else ())
+        print(f"cosim: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return Interrupted(signum).exit_code
     except Exception as exc:
-        if args.debug:
+        if args is not None and args.debug:
             raise
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"cosim: error: {message}", file=sys.stderr)

@@ -38,6 +38,10 @@ class LoopSetup:
     t0: float  # s on the FMUs' clock
     step: float
     n_steps: int
+    #: the output regions of the scenario's geometry
+    regions: object = None
+    #: the scenario's geometry file (the installed one unless the scenario names another)
+    geometry: str = str(DEFAULT_GEOMETRY)
 
     @property
     def n_r(self) -> int:
@@ -52,8 +56,14 @@ class LoopSetup:
         return self.step * np.arange(self.n_steps + 1)
 
 
+def geometry_file(scenario: Scenario) -> str:
+    """The scenario's geometry file (the installed one unless it names another)."""
+    return str(scenario.geometry or DEFAULT_GEOMETRY)
+
+
 def prepare(scenario: Scenario) -> LoopSetup:
-    regions = output_regions()
+    check_geometry(scenario)
+    regions = output_regions(geometry_file(scenario))
     known = [f.name for f in fields(PlantParameters)]
     unknown = sorted(set(scenario.plant) - set(known))
     if unknown:
@@ -67,7 +77,7 @@ def prepare(scenario: Scenario) -> LoopSetup:
         where = scenario.origin(f"plant.{name}") if name in scenario.plant else \
             f"{scenario.source}: plant"
         raise ScenarioError(f"{where}: {exc}") from None
-    params = default_parameters()
+    params = default_parameters(regions)
     unknown = sorted(set(scenario.controller) - set(params))
     if unknown:
         raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: not a parameter "
@@ -84,26 +94,21 @@ def prepare(scenario: Scenario) -> LoopSetup:
     except ValueError as exc:
         raise ScenarioError(f"{scenario.source}: the controller cannot be built: {exc}") \
             from None
-    check_geometry(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
     return LoopSetup(scenario, plant_params, dict(scenario.plant), overrides, params, W,
-                     production, scenario.start, scenario.step, scenario.n_steps)
+                     production, scenario.start, scenario.step, scenario.n_steps, regions,
+                     geometry_file(scenario))
 
 
 def check_geometry(scenario: Scenario) -> None:
-    """The scenario's geometry file must be the one the package (and so its FMUs) was
-    built with: the FMUs carry their geometry, and the geometry fixes the wells, regions
-    and B0 (to use your own, replace reservoir/data/groningen.toml and reinstall)."""
-    if scenario.geometry is None:
-        return
-    geometry = load_geometry(scenario.geometry)  # a GeometryError names file and entry
-    installed = output_regions().digest
-    if geometry.digest != installed:
-        raise ScenarioError(f"{scenario.source}: geometry: {scenario.geometry} is not the "
-                            f"geometry this installation and its FMUs were built for "
-                            f"({DEFAULT_GEOMETRY}, sha256 {installed[:12]}); replace that "
-                            f"file and reinstall to use it")
+    """The scenario's geometry file must be valid (a GeometryError names the file and the
+    entry). Its FMUs are built for it (:func:`cosim.fmus.geometry_dir`)."""
+    if scenario.geometry is not None:
+        try:
+            load_geometry(scenario.geometry)
+        except ValueError as exc:
+            raise ScenarioError(f"{scenario.source}: geometry: {exc}") from None
 
 
 def _plant_kwargs(overrides: dict) -> dict:
@@ -155,7 +160,7 @@ def external_inputs(m_u: int) -> list[str]:
 
 def start_conditions(setup: LoopSetup, y_u0: np.ndarray, u_mean0: float) -> signals.StartConditions:
     p = setup.plant_params
-    area = float(output_regions().area.sum())
+    area = float(setup.regions.total_area)
     return signals.StartConditions(np.asarray(y_u0, float), float(u_mean0),
                                    p.compressibility * p.thickness * area, p.background_rate)
 
@@ -176,7 +181,8 @@ def external_samples(setup: LoopSetup, start: signals.StartConditions) -> np.nda
     """(n_steps + 1, m_u + 1 + N_R_MAX): r_u, r_R and D (unused rows 0) at every t_k."""
     s, t_rel = setup.scenario, setup.t_rel
     D = signals.demand(s.demand, setup.production, setup.t0 + t_rel, setup.step)
-    r_u = signals.pressure_references(s.pressure, t_rel, start, reference_demand_volume(setup))
+    r_u = signals.pressure_references(s.pressure, t_rel, start, reference_demand_volume(setup),
+                                      D.sum(axis=1), setup.step)
     r_R = signals.seismicity_reference(s.seismicity, t_rel, start)
     out = np.zeros((t_rel.size, start.y_u.size + 1 + N_R_MAX))
     m_u = start.y_u.size

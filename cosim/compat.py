@@ -11,6 +11,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import pythonfmu  # noqa: F401  (see below)
 from fmpy import extract
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 
@@ -27,6 +28,11 @@ def memory_callbacks():
     """(allocateMemory, freeMemory) for fmi2CallbackFunctions."""
     return fmi2CallbackAllocateMemoryTYPE(_libc.calloc), fmi2CallbackFreeMemoryTYPE(_libc.free)
 
+
+# pythonfmu's binary puts the FMU's resources/ on sys.path and imports from it. Our FMUs
+# ship only pythonfmu's run-time part there (fmi_facade.build), so the installed pythonfmu
+# is imported first: otherwise, in a process that had not imported it yet (a sweep
+# worker), the FMU's copy wins and a later `from pythonfmu import FmuBuilder` fails.
 
 _EXTRACTED: list[str] = []
 

@@ -12,8 +12,13 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
-                       fmi2ValueReference)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2ValueReference,
+)
 
 from . import compat
 
@@ -28,7 +33,11 @@ class FmuCallError(RuntimeError):
         reason = messages[-1] if messages else "no message from the FMU"
         verdict = "refused" if refused else f"returned {status}"
         super().__init__(f"{instance}: {call} {verdict}: {reason}")
+        #: the FMI status the call returned ("Error" for an error only logged under OK)
         self.status, self.messages = status, messages
+        #: True when the call returned OK or Warning but the FMU logged an error: an FMU
+        #: without our C layer (fmi_facade.native), whose pythonfmu binary returns OK
+        self.from_log = refused
 
 
 class RealGroup:
@@ -98,8 +107,8 @@ class FmuInstance:
         except FMICallException as exc:
             status = STATUS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
             raise FmuCallError(self.name, what, status, self.messages[before:]) from None
-        # Our FMUs answer a refused call with fmi2OK and an error in the log (see
-        # fmi_facade.slave): a call that logged an error has failed.
+        # An FMU built without our C layer answers a refused call with fmi2OK and an error
+        # in the log (see fmi_facade.slave): a call that logged an error has failed.
         self._check(what, 0, before)
 
     def fast(self, function: str):
@@ -118,7 +127,7 @@ class FmuInstance:
     def _check(self, what: str, status: int, before: int) -> None:
         errors = [m for m in self.messages[before:] if m.startswith(("[Error]", "[Fatal]"))]
         if status > 1 or errors:
-            # an error logged under fmi2OK is our FMUs' refusal (fmi_facade.slave): Error
+            # an error logged under fmi2OK: the refusal of an FMU without our layer
             name = "Error" if status <= 1 else STATUS[status] if status < 6 else str(status)
             raise FmuCallError(self.name, what, name, errors or self.messages[before:],
                                refused=status <= 1)

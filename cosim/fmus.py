@@ -6,6 +6,13 @@ rebuilt only when the fingerprint of its sources changes (:mod:`fmi_facade.build
 The library's default folder is a per-user cache (:func:`default_fmu_dir`), so a script
 that calls ``cosim.simulate()`` leaves nothing in its working folder; the command line
 uses ``fmus/`` beside the user's results, as before.
+
+FMUs for a geometry file other than the installed one (a scenario's ``geometry``) are
+built and cached per geometry, in the subfolder ``geometry-<first 12 hex digits of its
+sha256>`` of the FMU folder (:func:`geometry_dir`), named by their own model
+identifier (``ReservoirPlant_<8 hex digits>``, :func:`model_identifier`). Each carries
+the file's text in its script and in ``resources/geometry.toml``, and its digest as
+every FMU does.
 """
 from __future__ import annotations
 
@@ -47,8 +54,37 @@ def stale(fmu_dir: Path, names=ALL) -> list[str]:
             != fingerprint(packages[n], extra=n)]
 
 
-def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None) -> list[Path]:
+def model_identifier(name: str, geometry=None) -> str:
+    """The model identifier of FMU ``name`` built for ``geometry``: the name itself for
+    the installed geometry, ``NAME_<first 8 hex digits of the geometry's sha256>`` for
+    another (FMUs in one process find their Python class by the identifier, so two
+    geometries must not share it)."""
+    if geometry is None:
+        return name
+    digest = output_regions(str(geometry)).digest
+    return name if digest == output_regions().digest else f"{name}_{digest[:8]}"
+
+
+def geometry_dir(fmu_dir: Path, geometry=None) -> Path:
+    """Where the FMUs for ``geometry`` (a file; None: the installed one) live."""
+    if geometry is None:
+        return Path(fmu_dir)
+    digest = output_regions(str(geometry)).digest
+    if digest == output_regions().digest:
+        return Path(fmu_dir)
+    return Path(fmu_dir) / f"geometry-{digest[:12]}"
+
+
+def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None,
+               geometry=None) -> list[Path]:
     """Build what is stale; ``announce(text)`` hears what is built and how long it took."""
+    if geometry is not None and geometry_dir(fmu_dir, geometry) != Path(fmu_dir):
+        names = [n for n in names if n != "ScenarioSignals"]
+        fmu_dir = geometry_dir(fmu_dir, geometry)
+        b = builders()
+        if announce:
+            announce(f"building the FMUs for {Path(geometry).name} in {fmu_dir} (if stale)")
+        return [b[n](fmu_dir, force=force, geometry=geometry) for n in names]
     todo = list(names) if force else stale(fmu_dir, names)
     if todo and announce:
         announce(f"building {', '.join(n + '.fmu' for n in todo)} in {fmu_dir} "
@@ -62,19 +98,21 @@ def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None) -> 
 
 
 def locate_fmus(fmu_dir: Path | None = None, build: bool = True, names=CLOSED_LOOP,
-                announce=None):
+                announce=None, geometry=None):
     """The FMUs ``names`` in ``fmu_dir`` (default :func:`default_fmu_dir`), (re)built when
-    stale unless ``build`` is False; each must carry the geometry this installation uses."""
+    stale unless ``build`` is False; each must carry the geometry this installation uses,
+    or ``geometry`` (a file) when given: those are in :func:`geometry_dir`."""
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     if build:
-        paths = tuple(build_fmus(fmu_dir, names=names, announce=announce))
+        paths = tuple(build_fmus(fmu_dir, names=names, announce=announce, geometry=geometry))
     else:
-        paths = tuple(fmu_dir / f"{n}.fmu" for n in names)
+        paths = tuple(geometry_dir(fmu_dir, geometry) / f"{model_identifier(n, geometry)}.fmu"
+                      for n in names)
         for p in paths:
             if not p.is_file():
                 raise FileNotFoundError(f"{p}: no such FMU (run 'cosim build --out "
                                         f"{fmu_dir}')")
-    installed = output_regions().digest
+    installed = output_regions(str(geometry) if geometry else DEFAULT_GEOMETRY).digest
     for p in paths:
         built_for = fmu_geometry(p)
         if built_for != installed:

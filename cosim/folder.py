@@ -18,7 +18,7 @@ from .fmus import locate_fmus
 from .observers import CsvObserver
 from .result import Result
 from .scenario import Scenario, scenario_from_json
-from .simulation import Resume, run_closed_loop, run_history
+from .simulation import Resume, run_closed_loop, simulate
 from .table import Table
 
 
@@ -48,19 +48,16 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
     out = Path(out)
     csv = CsvObserver(out / "results.csv", scenario.record_every,
                       keep_partial=bool(checkpoint_every))
-    if scenario.kind == "history":
-        result = run_history(scenario, fmus, [csv, *observers], build)
-    else:
-        extra = []
-        if checkpoint_every:
-            paths = locate_fmus(fmus, build)
-            checkpoint.write_run(out, {"scenario": scenario.to_json(), "fmu_dir": str(fmus),
-                                       "fmu_sha256": [_sha256(p) for p in paths],
-                                       "checkpoint_every_s": checkpoint_every})
-            checkpoint.remove(out)
-            extra = [checkpoint.Checkpointer(out, checkpoint_every, csv)]
-        result = run_closed_loop(scenario, fmus=fmus, observers=[csv, *extra, *observers],
-                                 cache=cache, build=build)
+    extra = []
+    if checkpoint_every:
+        paths = locate_fmus(fmus, build, geometry=scenario.geometry)
+        checkpoint.write_run(out, {"scenario": scenario.to_json(), "fmu_dir": str(fmus),
+                                   "fmu_sha256": [_sha256(p) for p in paths],
+                                   "checkpoint_every_s": checkpoint_every})
+        checkpoint.remove(out)
+        extra = [checkpoint.Checkpointer(out, checkpoint_every, csv)]
+    result = simulate(scenario, fmus=fmus, build=build, observers=[csv, *extra, *observers],
+                      cache=cache)
     result.save(out, results=False)
     return result
 

@@ -21,13 +21,17 @@ from .observers import Dispatch
 from .spinup import SpinUp
 
 
-def inprocess_columns(external_names: list[str]) -> tuple[list[str], list[str]]:
-    """The master's columns and units, from the FMUs' variable tables (no FMU loaded)."""
+def inprocess_columns(external_names: list[str], setup: LoopSetup | None = None
+                      ) -> tuple[list[str], list[str]]:
+    """The master's columns and units, from the FMUs' variable tables (no FMU loaded),
+    for the geometry of ``setup`` (default: the installed one)."""
     from controller_fmu.table import controller_table
-    from plant_fmu.fmu import ReservoirPlant
+    from plant_fmu.fmu import ReservoirPlant, plant_table
+    from plant_fmu.model import _cached_geometry
     columns, units = ["time"], ["s"]
-    ctrl = controller_table()
-    for instance, table in (("plant", ReservoirPlant.TABLE), ("controller", ctrl)):
+    ctrl = controller_table(setup.regions if setup else None)
+    plant = plant_table(_cached_geometry(setup.geometry)) if setup else ReservoirPlant.TABLE
+    for instance, table in (("plant", plant), ("controller", ctrl)):
         for v in table.rows:
             if v.causality == "output" and v.type == "Real":
                 columns.append(f"{instance}.{v.name}")
@@ -43,12 +47,12 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, dispatch
     """Rows go to ``dispatch``'s observers. ``on_step(k, model, controller)`` is called at
     every t_k, k = 0..n_steps, with the nodal fields the observers' rows do not hold;
     ``on_model(model)`` once, with the plant model."""
-    model = ReservoirModel(setup.plant_params)
+    model = ReservoirModel(setup.plant_params, setup.geometry)
     if on_model:
         on_model(model)
     if spin.state is not None:
         model.state = spin.state
-    controller = SampledSuperTwisting(build_law(setup.controller_params))
+    controller = SampledSuperTwisting(build_law(setup.controller_params, setup.regions))
     p = setup.controller_params
     gamma10, R0star = p["gamma10"], p["R0star"]
     law = controller.law

@@ -13,7 +13,12 @@ they do not rely on the controller's own sigma and demand_residual outputs.
   demand volume = sum_k sum_r D_kr H [m^3] (< 0: net extraction),
   balance gap = sum_k (sum_j Q_kj - sum_r D_kr) H [m^3], over the applied intervals
   (t_k < t_end): how far W Q = D lets the total rate drift from the demand when W is
-  not all ones.
+  not all ones; the share of those intervals with net injection (sum_j Q_kj > 0) while
+  the demand extracts (sum_r D_kr < 0);
+  events = N(t_end) - N(t0), the whole reservoir (int R_mean dt, the paper's count), and
+  per region i its share (A_i/A) int y_i dt (the plant's ``events_region[i]``, which add
+  up to ``events``); the seismicity region's rate times time, int y_R dt (trapezoidal
+  over the rows), which is R* t for any region at background, whatever its size.
 """
 from __future__ import annotations
 
@@ -30,16 +35,19 @@ class LoopMetrics(Observer):
     """An observer (:mod:`cosim.observers`) of every row of a closed-loop run."""
 
     def __init__(self, m_u: int, n_wells: int, n_r: int, W: np.ndarray, gamma10: float,
-                 R0star: float, transient: float, step: float, t_end: float):
+                 R0star: float, transient: float, step: float, t_end: float,
+                 region_names: tuple[str, ...] = ()):
         self.m_u, self.n_wells, self.n_r = m_u, n_wells, n_r
         self.W = np.asarray(W, float).reshape(n_r, n_wells)
         self.sigma_R_scale = 1.0 / (gamma10 * R0star)
         self.transient, self.step, self.t_end = transient, step, t_end
+        self.region_names = tuple(region_names)
         self.first: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.acc = dict(e_u_max=0.0, e_u_sum=0.0, e_R_max=0.0, e_R_sum=0.0, n_after=0,
                         norm_max=0.0, norm_final_year_max=0.0, R_max=0.0, residual_max=0.0,
-                        D_max=0.0, Q_max=0.0, gap=0.0, demand_volume=0.0, demand_sum=0.0)
+                        D_max=0.0, Q_max=0.0, gap=0.0, demand_volume=0.0, demand_sum=0.0,
+                        n_applied=0, n_injecting=0, y_R_integral=0.0)
 
     def on_start(self, run: RunInfo) -> None:
         c, m_u, n_wells, n_r = run.column, self.m_u, self.n_wells, self.n_r
@@ -50,13 +58,20 @@ class LoopMetrics(Observer):
         self.Q = [c[f"controller.Q[{j + 1}]"] for j in range(n_wells)]
         self.D = [c[f"controller.D[{r + 1}]"] for r in range(n_r)]
         self.events, self.u_mean = c["plant.events"], c["plant.u_mean"]
+        self.by_region = [c[f"plant.events_region[{i + 1}]"]
+                          for i in range(len(self.region_names))]
 
     def on_block(self, k0: int, block: np.ndarray) -> None:
         a = self.acc
         if self.first is None:
             self.first = block[0].copy()
+        else:  # the trapezoid from the previous block's last row
+            a["y_R_integral"] += 0.5 * float(block[0, self.t] - self.last[self.t]) * float(
+                block[0, self.y_R] + self.last[self.y_R])
         self.last = block[-1].copy()
         t = block[:, self.t]
+        a["y_R_integral"] += float(np.sum(0.5 * np.diff(t) * (block[1:, self.y_R]
+                                                              + block[:-1, self.y_R])))
         e_u = block[:, self.y_u] - block[:, self.r_u]
         e_R = block[:, self.y_R] - block[:, self.r_R]
         norm = np.sqrt(np.sum(e_u**2, axis=1) + (e_R * self.sigma_R_scale) ** 2)
@@ -82,13 +97,16 @@ class LoopMetrics(Observer):
         a["gap"] += float(np.sum(Q[applied].sum(1) - D[applied].sum(1)) * self.step)
         a["demand_volume"] += float(np.sum(np.abs(D[applied].sum(1))) * self.step)
         a["demand_sum"] += float(np.sum(D[applied]) * self.step)
+        a["n_applied"] += int(applied.sum())
+        a["n_injecting"] += int(np.sum((Q[applied].sum(1) > 0) & (D[applied].sum(1) < 0)))
 
     def get_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(the accumulators, the first and last rows) for a checkpoint."""
         return dict(self.acc), {"first": self.first, "last": self.last}
 
     def set_state(self, acc: dict, rows: dict[str, np.ndarray]) -> None:
-        self.acc = {k: float(acc[k]) if k != "n_after" else int(acc[k]) for k in self.acc}
+        self.acc = {k: int(acc.get(k, 0)) if k.startswith("n_") else float(acc.get(k, 0.0))
+                    for k in self.acc}
         self.first, self.last = rows["first"].copy(), rows["last"].copy()
 
     def summary(self) -> dict:
@@ -111,6 +129,12 @@ class LoopMetrics(Observer):
             "balance_gap_Mm3": a["gap"] / 1e6,
             "balance_gap_relative": a["gap"] / a["demand_volume"] if a["demand_volume"] else 0.0,
             "events": float(self.last[self.events] - self.first[self.events]),
+            "events_by_region": {name: float(self.last[c] - self.first[c])
+                                 for name, c in zip(self.region_names, self.by_region)},
+            "sr_region_rate_times_time_events": a["y_R_integral"],
+            "net_injection_share_while_extracting": a["n_injecting"] / a["n_applied"]
+            if a["n_applied"] else 0.0,
+            "physical_total_Mm3": (a["demand_sum"] + a["gap"]) / 1e6,
             "u_mean_start_MPa": float(self.first[self.u_mean] / MPA),
             "u_mean_end_MPa": float(self.last[self.u_mean] / MPA),
         }

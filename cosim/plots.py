@@ -23,6 +23,8 @@ import numpy as np
 from reservoir.regions import output_regions
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
+from .files import replacing
+
 MAX_POINTS = 1200  # the figures are 8 in at 120 dpi: ~960 pixels across
 
 
@@ -31,6 +33,11 @@ def _pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def _regions(summary: dict):
+    """The output regions of the run's geometry (the installed one for older results)."""
+    return output_regions(summary["geometry"]) if summary.get("geometry") else output_regions()
 
 
 def _thin(n: int) -> slice:
@@ -50,7 +57,9 @@ def plot_result(result, out_dir: Path) -> list[Path]:
     base = result.baseline
     base_keep = _thin(len(base))
     base_year = year[0] + base["time"][base_keep] / SECONDS_PER_YEAR
-    return [_outputs(out_dir, data, year, name), _wells(out_dir, data, year, name),
+    regions = _regions(s)
+    return [_outputs(out_dir, data, year, name, regions),
+            _wells(out_dir, data, year, name, regions),
             _error_norm(out_dir, data, year, s),
             _events(out_dir, data, year, _View(base, base_keep), base_year, s)]
 
@@ -69,16 +78,17 @@ class _View:
 def _save(fig, path: Path) -> Path:
     """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file."""
     fig.tight_layout()
-    partial = path.with_name(path.stem + ".partial.png")
-    fig.savefig(partial, dpi=120)
-    _pyplot().close(fig)
-    partial.replace(path)
+    try:
+        with replacing(path, keep_suffix=True) as partial:
+            fig.savefig(partial, dpi=120)
+    finally:
+        _pyplot().close(fig)
     return path
 
 
-def _outputs(out_dir, data, year, name) -> Path:
+def _outputs(out_dir, data, year, name, regions=None) -> Path:
     plt = _pyplot()
-    regions = output_regions()
+    regions = regions or output_regions()
     fig, (ax_u, ax_r) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     refs = np.column_stack([data[f"controller.r_u[{i + 1}]"]
                             for i in range(len(data.matching("plant.y_u")))])
@@ -101,10 +111,11 @@ def _outputs(out_dir, data, year, name) -> Path:
     return _save(fig, out_dir / "outputs.png")
 
 
-def _wells(out_dir, data, year, name) -> Path:
+def _wells(out_dir, data, year, name, regions=None) -> Path:
     plt = _pyplot()
-    regions = output_regions()
-    region_of = regions.incidence.argmax(axis=0)
+    regions = regions or output_regions()
+    # a well in no output region (a free well, zero column of B0) is drawn grey
+    region_of = np.where(regions.incidence.any(axis=0), regions.incidence.argmax(axis=0), -1)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, (ax_q, ax_d) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     wells = data.matching("controller.Q")
@@ -114,7 +125,11 @@ def _wells(out_dir, data, year, name) -> Path:
         for n, j in enumerate(mine):
             ax_q.plot(year, Q[:, j], lw=0.6, color=colours[i % len(colours)],
                       label=f"{region} ({len(mine)} wells)" if n == 0 else None)
-    ax_q.set_ylabel("well rate Q_j [m3/s] (> 0 injects)")
+    free = np.flatnonzero(region_of < 0)
+    for n, j in enumerate(free):
+        ax_q.plot(year, Q[:, j], lw=0.6, color="0.6",
+                  label=f"free, in no output region ({len(free)} wells)" if n == 0 else None)
+    ax_q.set_ylabel("well rate Q_j [m³/s] (> 0 injects)")
     ax_q.set_title(f"{name}: {len(wells)} well rates, by the region each lies in")
     ax_q.legend(ncol=3, fontsize=8)
     ax_q.ticklabel_format(axis="y", useOffset=False)
@@ -123,7 +138,7 @@ def _wells(out_dir, data, year, name) -> Path:
         if np.any(D):
             ax_d.plot(year, D, label=f"demand {col.split('.', 1)[1]}")
     ax_d.plot(year, Q.sum(axis=1), "k:", lw=0.8, label="sum_j Q_j")
-    ax_d.set_ylabel("rate [m3/s]")
+    ax_d.set_ylabel("rate [m³/s]")
     ax_d.set_xlabel("year")
     ax_d.ticklabel_format(axis="y", useOffset=False)
     ax_d.legend()
@@ -150,17 +165,25 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     events = data["plant.events"] - data["plant.events"][0]
-    ax.plot(year, events, label=f"controlled ({summary['events']:.0f})")
+    ax.plot(year, events, label=f"controlled, whole reservoir ({summary['events']:.0f})")
     base = baseline["baseline.events"] - baseline["baseline.events"][0]
     ax.plot(base_year, base, label=f"uncontrolled: historical extraction "
                                    f"({summary['events_uncontrolled']:.0f})")
     R_star = summary["background_rate_events_per_yr"] / SECONDS_PER_YEAR
     ax.plot(year, R_star * data["time"], "--", label=f"background rate alone, R* t "
                                                      f"({summary['events_background']:.0f})")
-    ax.set_ylabel("cumulative events, whole reservoir")
+    by_region = summary.get("events_by_region") or {}
+    for i, (region, n) in enumerate(by_region.items()):
+        col = f"plant.events_region[{i + 1}]"
+        if col in data.table.names:
+            ax.plot(year, data[col] - data[col][0], lw=0.8, ls=(0, (4, 1 + i % 3)),
+                    label=f"share of {region} ({n:.1f})")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel("cumulative events")
     ax.set_xlabel("year")
-    ax.set_title(f"{summary['scenario']}: cumulative events since the start")
-    ax.legend()
+    ax.set_title(f"{summary['scenario']}: cumulative events, whole reservoir and each "
+                 f"region's share")
+    ax.legend(fontsize=7, ncol=2)
     return _save(fig, out_dir / "events.png")
 
 

@@ -56,7 +56,6 @@ import argparse
 import csv
 import io
 import math
-import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -67,6 +66,7 @@ import numpy as np
 from reservoir.parameters import PlantParameters
 from reservoir.units import MPA, SECONDS_PER_DAY
 
+from .files import atomic_write
 from .fmu_instance import FmuInstance
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -321,9 +321,7 @@ def compare(model: str, fmu_path: str | Path, reference: str | Path | None = Non
 
 def _write(path: Path, text: str) -> None:
     """Write ``text`` atomically: a reader never sees half a reference."""
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text, encoding="utf-8")
-    os.replace(partial, path)
+    atomic_write(path, text)
 
 
 def update(fmu_dir: str | Path) -> list[Path]:

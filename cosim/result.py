@@ -19,8 +19,9 @@ import numpy as np
 from reservoir.production import EPOCH_YEAR
 from reservoir.units import SECONDS_PER_YEAR
 
+from .files import atomic_write
 from .scenario import Scenario
-from .table import Table, atomic_write
+from .table import Table
 
 
 @dataclass

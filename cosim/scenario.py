@@ -31,6 +31,11 @@ ORDERINGS = ("gauss-seidel", "jacobi")
 SWEEP_DEFAULTS = {"diffusivity": 0.3, "compressibility": 0.3, "gamma1_max": 0.3,
                   "gamma2": 0.3, "background_rate": 0.3, "density_width_scale": 0.3}
 TARGETS = ("mass-balance", "initial-mean")
+#: the seismicity state at the scenario's start (``[seismicity] start``): ``background``,
+#: R = R* everywhere with the spun-up pressure (the paper's reading: the catalogue and
+#: the paper's R* t start in December 1991), or ``history``, the SR field spun up from
+#: 1963 with the pressure. A history scenario's clock starts in December 1991.
+SEISMICITY_STARTS = ("background", "history")
 
 
 class ScenarioError(ValueError):
@@ -58,6 +63,7 @@ class PressureReference:
     value: float = 0.0  # Pa, for "constant"
     times: tuple[float, ...] = ()
     values: tuple[tuple[float, ...], ...] = ()  # (len(times), m_u) Pa, for "series"
+    smoothing: float = 365.25 * 86400.0  # s, the window of "demand-mean"
 
 
 @dataclass(frozen=True)
@@ -82,6 +88,8 @@ class Scenario:
     transient: float = 365.25 * 86400.0
     spin_up: bool = True
     spin_up_step: float = 86400.0
+    #: a SEISMICITY_STARTS entry
+    seismicity_start: str = "background"
     plant: dict = field(default_factory=dict)
     controller: dict = field(default_factory=dict)
     demand: tuple[DemandRow, ...] = ()
@@ -158,7 +166,7 @@ def scenario_from_json(d: dict) -> Scenario:
 # ----- reading ----------------------------------------------------------------------------
 
 def builtin_scenarios() -> dict[str, Path]:
-    return {p.stem: p for p in sorted(BUILTIN_DIR.glob("*.toml"))}
+    return {p.stem: p for p in sorted(BUILTIN_DIR.glob("*.toml"), key=lambda p: p.stem)}
 
 
 def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
@@ -243,7 +251,7 @@ class _Reader:
         d = self.data
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
-                 "weights", "references", "geometry", "production", "sweep"}
+                 "weights", "references", "geometry", "production", "sweep", "seismicity"}
         self.only(d, "", known)
         kind = self.get(d, "kind", "kind", str, "closed-loop", ("closed-loop", "history"))
         start = self.get(d, "start", "start", dt.date)
@@ -259,6 +267,9 @@ class _Reader:
             plant=self.parameters("plant"),
             geometry=self.path_field("geometry"),
             production=self.path_field("production"),
+            seismicity_start=self.get(self.table("seismicity", ("start",)), "start",
+                                      "seismicity.start", str, "background",
+                                      SEISMICITY_STARTS),
         )
         if kind == "history":
             s = Scenario(**common, spin_up=False)
@@ -386,9 +397,9 @@ class _Reader:
         if not isinstance(table, dict):
             raise self.error(where, "expected a table")
         self.only(table, where, ("profile", "duration", "target", "steepness", "value",
-                                 "times", "values"))
+                                 "times", "values", "smoothing"))
         profile = self.get(table, "profile", f"{where}.profile", str, "sigmoid",
-                           ("sigmoid", "constant", "series"))
+                           ("sigmoid", "constant", "series", "demand-mean"))
         target = self.get(table, "target", f"{where}.target", (str, float), "mass-balance")
         if isinstance(target, str) and target not in TARGETS:
             raise self.error(f"{where}.target", f"expected one of {', '.join(TARGETS)} or a "
@@ -401,7 +412,8 @@ class _Reader:
             target=target, steepness=self.get(table, "steepness", f"{where}.steepness",
                                               float, 10.0),
             value=self.get(table, "value", f"{where}.value", float, 0.0),
-            times=times, values=values)
+            times=times, values=values,
+            smoothing=self.duration(table, "smoothing", f"{where}.smoothing", "1y"))
 
     def seismicity(self, table: dict) -> SeismicityReference:
         where = "references.seismicity"

@@ -20,7 +20,12 @@ Pressure references [Pa], one per pressure region:
         common value all regions can share when sum_j Q_j = sum_r D_r;
       - ``initial-mean``: the mean of the five y_u(t0);
       - a number: that pressure [Pa];
-  * ``constant``: every region at ``value``; ``series``: linear interpolation.
+  * ``constant``: every region at ``value``; ``series``: linear interpolation;
+  * ``demand-mean`` (ours, for the feasible design): every region follows the change of
+    the mean pressure that the demand implies, smoothed,
+    r_i(t) = y_i(t0) + int_t0^t s(t') dt' / (beta h A), where s is sum_r D_r averaged
+    over a centred window of ``smoothing`` (clipped at the ends). It is consistent with
+    the mass balance at every time, not only at t0 + T, and its slope is continuous.
 
 Seismicity reference [events/s]: ``background`` is the plant's R* (section 4.2), or a
 number, or a series.
@@ -70,10 +75,15 @@ def demand(rows: tuple[DemandRow, ...], production: ProductionHistory, t: np.nda
 
 
 def pressure_references(spec: PressureReference, t_rel: np.ndarray, start: StartConditions,
-                        demand_volume: float) -> np.ndarray:
-    """(len(t_rel), m_u) references; ``demand_volume`` = int_t0^t0+T sum_r D_r dt [m^3]."""
+                        demand_volume: float, demand_total: np.ndarray | None = None,
+                        step: float | None = None) -> np.ndarray:
+    """(len(t_rel), m_u) references; ``demand_volume`` = int_t0^t0+T sum_r D_r dt [m^3];
+    ``demand_total`` = sum_r D_r at every t_k and ``step`` for ``demand-mean``."""
     t_rel = np.asarray(t_rel, float)
     m_u = start.y_u.size
+    if spec.profile == "demand-mean":
+        path = demand_mean_path(np.asarray(demand_total, float), float(step), spec.smoothing)
+        return start.y_u[None, :] + (path / start.storage)[:, None]
     if spec.profile == "constant":
         return np.full((t_rel.size, m_u), spec.value)
     if spec.profile == "series":
@@ -85,6 +95,18 @@ def pressure_references(spec: PressureReference, t_rel: np.ndarray, start: Start
     target = pressure_target(spec, start, demand_volume)
     S = sigmoid(t_rel, spec.duration, spec.steepness)
     return start.y_u[None, :] + (target - start.y_u[None, :]) * S[:, None]
+
+
+def demand_mean_path(total: np.ndarray, step: float, smoothing: float) -> np.ndarray:
+    """int_t0^t_k s dt [m^3] at every t_k, s = ``total`` (held over each step) averaged
+    over a centred window of ``smoothing`` seconds, clipped at the ends."""
+    n = total.size
+    half = max(0, int(round(smoothing / step / 2)))
+    c = np.concatenate([[0.0], np.cumsum(total)])
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    smooth = (c[hi] - c[lo]) / (hi - lo)
+    return np.concatenate([[0.0], np.cumsum(smooth[:-1]) * step])
 
 
 def pressure_target(spec: PressureReference, start: StartConditions,

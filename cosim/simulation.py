@@ -18,7 +18,12 @@ Keyword arguments, after FMPy's ``simulate_fmu``:
   * ``fmus``, ``build``: the FMU folder (default: a per-user cache folder,
     :func:`cosim.fmus.default_fmu_dir`) and whether stale FMUs are rebuilt there;
   * ``record=False`` keeps no rows in the result (only the summary): for long runs
-    whose rows the observers already take.
+    whose rows the observers already take;
+  * ``blas_threads``: the BLAS threads (numpy's OpenBLAS) during the run, restored after
+    it; 1 by default, because the plant's small matrix products get slower, not faster,
+    with a second thread on a busy machine (a 252 x 252 product took 15 us with two
+    threads and 7 us with one here, with another process on the other core). ``None``
+    leaves them as they are.
 
 It writes no result files: what to keep is the caller's choice (``Result.save``, or a
 :class:`cosim.observers.CsvObserver` that streams the rows). The only files it touches
@@ -26,6 +31,7 @@ are the FMUs it builds and the cache it is given.
 """
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,8 +52,15 @@ from .metrics import LoopMetrics
 from .observers import Dispatch, Observer, Recorder, RunInfo
 from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
-from .spinup import SpinUp, fed_before_each_step, plant_alone, run_plant_alone, spin_up_fmu, \
-    spin_up_pure
+from .spinup import (
+    SpinUp,
+    fed_before_each_step,
+    plant_alone,
+    restart_seismicity,
+    run_plant_alone,
+    spin_up_fmu,
+    spin_up_pure,
+)
 from .table import Table
 
 ENGINES = ("fmu", "inprocess")
@@ -57,7 +70,8 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
              step: float | str | None = None, stop: float | str | None = None,
              ordering: str | None = None, record_every: int | None = None,
              set: dict | None = None, observers=(), cache=None,
-             fmus: str | Path | None = None, build: bool = True, record: bool = True) -> Result:
+             fmus: str | Path | None = None, build: bool = True, record: bool = True,
+             blas_threads: int | None = 1) -> Result:
     s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
                       record_every=record_every, set=set)
     if engine not in ENGINES:
@@ -67,9 +81,9 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
             raise ValueError("the history scenario runs through the plant FMU only "
                              "(engine='fmu'); plant_fmu.uncontrolled.run_history is its "
                              "pure-model twin")
-        return run_history(s, fmus, observers, build)
+        return run_history(s, fmus, observers, build, blas_threads)
     return run_closed_loop(s, engine=engine, fmus=fmus, observers=observers, cache=cache,
-                           build=build, record=record)
+                           build=build, record=record, blas_threads=blas_threads)
 
 
 def scenario_with(scenario, step=None, stop=None, ordering=None, record_every=None,
@@ -106,23 +120,37 @@ class Resume:
 
 def run_closed_loop(scenario: Scenario, engine: str = "fmu", fmus=None, observers=(),
                     cache=None, build: bool = True, resume: Resume | None = None,
-                    record: bool = True) -> Result:
+                    record: bool = True, blas_threads: int | None = 1) -> Result:
+    with _blas(blas_threads):
+        return _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record)
+
+
+def _blas(threads: int | None):
+    """BLAS pinned to ``threads`` for a run (see :func:`simulate`)."""
+    if threads is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=threads, user_api="blas")
+
+
+def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record) -> Result:
     if resume and engine != "fmu":
         raise ValueError("only FMU runs are checkpointed and resumed")
     setup = closed_loop.prepare(scenario)
-    regions = output_regions()
+    regions = setup.regions
     m_u = regions.m - 1
     wall = time.perf_counter()
     plant_path = controller_path = None
     if engine == "fmu":
-        plant_path, controller_path = locate_fmus(fmus, build)
+        plant_path, controller_path = locate_fmus(fmus, build, geometry=scenario.geometry)
     spin = _spin_up(setup, engine, plant_path, cache) if resume is None else \
         SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     external = closed_loop.external_samples(setup, start)
     p = setup.controller_params
     metrics = LoopMetrics(m_u, regions.n, setup.n_r, setup.W, p["gamma10"], p["R0star"],
-                          scenario.transient, scenario.step, setup.n_steps * scenario.step)
+                          scenario.transient, scenario.step, setup.n_steps * scenario.step,
+                          _event_region_names(setup.geometry))
     if resume:
         metrics.set_state(*resume.metrics)
     recorder = Recorder(scenario.record_every if record else 0)
@@ -156,7 +184,7 @@ def run_closed_loop(scenario: Scenario, engine: str = "fmu", fmus=None, observer
                 master.simulate(grid, external, dispatch, first)
             steps_wall = _observed(dispatch, run)
     else:
-        columns, units = inprocess_columns(closed_loop.external_inputs(m_u))
+        columns, units = inprocess_columns(closed_loop.external_inputs(m_u), setup)
         dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                              spin.baseline)
         steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch))
@@ -165,6 +193,11 @@ def run_closed_loop(scenario: Scenario, engine: str = "fmu", fmus=None, observer
     summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
     return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline)
+
+
+def _event_region_names(geometry: str) -> tuple[str, ...]:
+    from plant_fmu.model import _cached_geometry
+    return _cached_geometry(str(geometry)).event_region_names
 
 
 def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
@@ -209,7 +242,8 @@ def _summary(setup, metrics: LoopMetrics, spin: SpinUp, engine: str, storage: fl
         "start_date": s.start_date.isoformat(), "start_time_s": float(setup.t0),
         "step_s": s.step, "steps": setup.n_steps, "duration_yr": duration / SECONDS_PER_YEAR,
         "record_every": s.record_every, "refinement": setup.plant_params.refinement,
-        "demand_rows": setup.n_r,
+        "demand_rows": setup.n_r, "seismicity_start": s.seismicity_start,
+        "geometry": setup.geometry, "region_names": list(setup.regions.names),
     }
     out.update(metrics.summary())
     # With no-flux boundaries beta h A d(u_mean)/dt = sum_j Q_j: what the demand alone
@@ -252,9 +286,32 @@ class _Window(Observer):
         return (last if ends[1] is None else ends[1]) - (first if ends[0] is None else ends[0])
 
 
-def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True) -> Result:
+class _SeismicityClock(Observer):
+    """Restarts the plant's seismicity at row ``k``: R = R* at every node, the events
+    counted so far kept (so the window's count is a difference, as before)."""
+
+    def __init__(self, k: int, background_rate: float):
+        self.state_every, self.k, self.rate = k, k, background_rate
+
+    def on_state(self, k: int, master) -> None:
+        if k == self.k:
+            restart_seismicity(master, self.rate, keep_events=True)
+
+
+def _plant_rate(scenario: Scenario) -> float:
+    from reservoir.parameters import PlantParameters
+    return float(scenario.plant.get("background_rate", PlantParameters().background_rate))
+
+
+def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True,
+                blas_threads: int | None = 1) -> Result:
     """The plant FMU alone under the historical extraction, spread equally over the
     wells, from the scenario's start (the uncontrolled validation)."""
+    with _blas(blas_threads):
+        return _history(scenario, fmus, observers, build)
+
+
+def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
     closed_loop.check_geometry(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
@@ -262,17 +319,29 @@ def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True)
     t0 = scenario.start
     stop = t0 + scenario.n_steps * scenario.step
     wall = time.perf_counter()
-    t, fluxes = history_steps(production, scenario.step, stop, output_regions().n, start=t0)
+    background = scenario.seismicity_start == "background" and t0 < WINDOW[0] < stop
+    if background:  # the catalogue's clock: R = R* in Dec 1991, the pressure from t0
+        t1, f1 = history_steps(production, scenario.step, WINDOW[0], output_regions().n,
+                               start=t0)
+        t2, f2 = history_steps(production, scenario.step, stop, output_regions().n,
+                               start=WINDOW[0])
+        t, fluxes = np.concatenate([t1, t2[1:]]), np.vstack([f1, f2])
+    else:
+        t, fluxes = history_steps(production, scenario.step, stop, output_regions().n,
+                                  start=t0)
     window, recorder = _Window(), Recorder(scenario.record_every)
+    clock = [_SeismicityClock(len(t1) - 1, _plant_rate(scenario))] if background else []
     with FmuInstance(plant_path, "plant") as plant:
         master = plant_alone(plant)
         master.initialize(t0, stop, {"plant": scenario.plant}, fed_before_each_step(fluxes)[0])
-        run_plant_alone(master, t, fluxes, [window, recorder, *observers])
+        run_plant_alone(master, t, fluxes, [window, recorder, *clock, *observers])
         columns, units = master.columns, master.units
     summary = {
         "kind": "history", "scenario": scenario.name, "source": scenario.source,
         "start_date": scenario.start_date.isoformat(), "start_time_s": float(t0),
         "step_s": scenario.step, "steps": len(t) - 1, "record_every": scenario.record_every,
+        "seismicity_start": scenario.seismicity_start,
+        "seismicity_start_time_s": float(WINDOW[0]) if background else float(t0),
         "events_dec1991_jan2023": window.events(), "events_observed": OBSERVED_EVENTS,
         "u_mean_start_MPa": float(window.first[window.c_u] / 1e6),
         "u_mean_end_MPa": float(window.last[window.c_u] / 1e6),

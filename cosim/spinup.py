@@ -7,6 +7,12 @@ loop. The same instance then continues, still uncontrolled, over the scenario's 
 to t_end: the baseline "what would have happened without the controller" for the
 cumulative-events plot and summary.
 
+With the scenario's ``[seismicity] start = "background"`` (the default) the seismicity
+clock restarts at t0: the state keeps the spun-up pressure, R = R* at every node and no
+events counted (:func:`at_background`; the FMU's state blob is edited, so the FMU needs
+no parameter for it). The baseline continues from that state too. ``"history"`` keeps
+the spun-up R and the events counted since 1963.
+
 Through the FMU this is the co-simulation master (:class:`cosim.master.Master`) with
 the plant alone and the well rates as its external input, the same loop as the
 closed-loop run.
@@ -19,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmi_facade import state_blob
 from plant_fmu.model import PlantState, ReservoirModel
 from reservoir.production import history_steps
 from reservoir.regions import output_regions
@@ -47,6 +54,11 @@ class SpinUp:
         return np.array([self.outputs_t0[f"y_u[{i + 1}]"] for i in range(m_u)])
 
 
+def background(setup: LoopSetup) -> bool:
+    """Whether the run starts its seismicity clock at t0 (R = R*, no events)."""
+    return setup.scenario.seismicity_start == "background"
+
+
 def schedules(setup: LoopSetup, n_wells: int):
     """The spin-up's and the baseline's grids, each with its well fluxes:
     ``((t_spin, fluxes), (t_after, fluxes))``, fluxes[k] over [t_k, t_k+1]."""
@@ -64,6 +76,31 @@ def fed_before_each_step(fluxes: np.ndarray) -> np.ndarray:
     initialization's."""
     first = fluxes[:1] if len(fluxes) else np.zeros((1, fluxes.shape[1]))
     return np.vstack([first, fluxes])
+
+
+def at_background(blob: bytes, background_rate: float, keep_events: bool = False,
+                  geometry: str | None = None) -> bytes:
+    """The plant FMU's serialised state with the seismicity clock restarted: R = R* at
+    every node, no events counted (unless ``keep_events``), the pressure and everything
+    else as they were. ``geometry``: the FMU's geometry file (default: the installed one)."""
+    from .fmus import model_identifier
+    digest = output_regions(str(geometry)).digest if geometry else output_regions().digest
+    model = model_identifier("ReservoirPlant", geometry)
+    arrays = state_blob.decode(blob, model, digest)
+    arrays["R"] = np.full_like(arrays["R"], background_rate)
+    if not keep_events:
+        arrays["events"] = np.zeros_like(arrays["events"])
+        if "events_region" in arrays:
+            arrays["events_region"] = np.zeros_like(arrays["events_region"])
+    return state_blob.encode(model, digest, arrays)
+
+
+def restart_seismicity(master: Master, background_rate: float,
+                       keep_events: bool = False, geometry: str | None = None) -> None:
+    """Set the plant of ``master`` to :func:`at_background` of its current state."""
+    blob = master.export_state()["plant"]
+    master.import_state({"plant": at_background(blob, background_rate, keep_events,
+                                                geometry)})
 
 
 def plant_alone(plant: FmuInstance) -> Master:
@@ -103,10 +140,13 @@ def spin_up_fmu(plant_fmu: Path, setup: LoopSetup, baseline: bool = True) -> Spi
     wall = time.perf_counter()
     with FmuInstance(plant_fmu, "plant-spin-up") as plant:
         master = plant_alone(plant)
-        (t_spin, f_spin), (t_after, f_after) = schedules(setup, output_regions().n)
+        (t_spin, f_spin), (t_after, f_after) = schedules(setup, setup.regions.n)
         master.initialize(float(t_spin[0]), None, {"plant": setup.plant_overrides},
                           fed_before_each_step(f_spin)[0])
         run_plant_alone(master, t_spin, f_spin)
+        if background(setup):
+            restart_seismicity(master, setup.plant_params.background_rate,
+                               geometry=setup.geometry)
         names = master.output_names["plant"]
         outputs_t0 = dict(zip(names, master.outputs("plant").tolist()))
         state = master.export_state()["plant"] if setup.scenario.spin_up else None
@@ -120,11 +160,13 @@ def spin_up_fmu(plant_fmu: Path, setup: LoopSetup, baseline: bool = True) -> Spi
 def spin_up_pure(setup: LoopSetup, baseline: bool = True) -> SpinUp:
     """As :func:`spin_up_fmu` on the pure model; ``baseline=False`` skips the baseline."""
     wall = time.perf_counter()
-    model = ReservoirModel(setup.plant_params)
+    model = ReservoirModel(setup.plant_params, setup.geometry)
     names = model.output_names()
     (t_spin, f_spin), (t_after, f_after) = schedules(setup, model.n_wells)
     for k, Q in enumerate(f_spin):
         model.step(Q, t_spin[k + 1] - t_spin[k])
+    if background(setup):
+        model.state = model.at_background()
     outputs_t0 = dict(zip(names, model.outputs().tolist()))
     state = model.state if setup.scenario.spin_up else None
     table = None

@@ -26,6 +26,7 @@ import csv
 import hashlib
 import json
 import os
+import sys
 import tempfile
 import time
 import traceback
@@ -36,6 +37,7 @@ import numpy as np
 from reservoir.parameters import PlantParameters
 from reservoir.regions import output_regions
 
+from .files import atomic_write, replacing
 from .observers import Observer, RunInfo
 from .scenario import Scenario, scenario_from_json
 
@@ -87,6 +89,7 @@ def _fmu_folder(fmus: dict[str, bytes]) -> Path:
     if key not in _FMU_CACHE:
         folder = Path(tempfile.mkdtemp(prefix="cosim-sweep-fmus-"))
         for name, blob in fmus.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)  # per-geometry FMUs
             (folder / name).write_bytes(blob)
         _FMU_CACHE[key] = folder
     return _FMU_CACHE[key]
@@ -112,10 +115,20 @@ class _Series(Observer):
         return rows
 
 
+def _drop_fmu_resources_from_path() -> None:
+    """A worker process starts with its parent's sys.path. If the parent loaded an FMU
+    with plain fmpy, pythonfmu left that FMU's resources/ on it, and the worker's first
+    ``import pythonfmu`` would find the FMU's copy (its run-time part only, without the
+    builder our imports need). Done before anything here imports pythonfmu."""
+    sys.path[:] = [p for p in sys.path if not (
+        Path(p).name == "resources" and (Path(p).parent / "modelDescription.xml").is_file())]
+
+
 def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -> dict:
     """One sample, never raising: the metrics and the output series, or the error."""
+    _drop_fmu_resources_from_path()
     from . import closed_loop
-    from .simulation import run_closed_loop
+    from .simulation import simulate
     start = time.perf_counter()
     scenario = scenario_from_json(scenario_json)
     f = factors(scenario, seed, i)
@@ -124,8 +137,8 @@ def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -
         s = sample_scenario(scenario, f)
         out["delta_B_u"], out["delta_B_R"] = delta_B(closed_loop.prepare(s))
         series = _Series()
-        summary = run_closed_loop(s, fmus=_fmu_folder(fmus), build=False,
-                                  observers=[series]).summary
+        summary = simulate(s, fmus=_fmu_folder(fmus), build=False, observers=[series],
+                           record=False).summary
         out.update({k: summary[k] for k in METRICS if k in summary})
         out["series"] = series.rows().tolist()
         out["conditions_held"] = bool(out["delta_B_u"] < 1 and out["delta_B_R"] < 1)
@@ -171,9 +184,7 @@ def _check_header(out: Path, header: dict) -> None:
                              f"ranges differ); use another --out")
     else:
         out.mkdir(parents=True, exist_ok=True)
-        partial = path.with_name(path.name + ".partial")
-        partial.write_text(json.dumps(header, indent=2) + "\n")
-        os.replace(partial, path)
+        atomic_write(path, json.dumps(header, indent=2) + "\n")
 
 
 def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
@@ -233,9 +244,8 @@ def write_table(out: Path, records: list[dict]) -> None:
     header = ["sample", "error"] + [f"factor_{n}" for n in names] + list(METRICS) \
         + ["conditions_held"]
     number = lambda v: "nan" if v is None else repr(float(v))
-    path = out / "metrics.csv"
-    partial = path.with_name(path.name + ".partial")
-    with open(partial, "w", newline="", encoding="utf-8") as f:
+    with replacing(out / "metrics.csv") as partial, \
+            open(partial, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(header)
         for r in records:
@@ -244,7 +254,6 @@ def write_table(out: Path, records: list[dict]) -> None:
                        + [number(r["factors"].get(n, np.nan)) for n in names]
                        + [number(r.get(m)) for m in METRICS]
                        + ["" if held is None else int(bool(held))])
-    os.replace(partial, path)
 
 
 def summarise(records: list[dict]) -> dict:
@@ -258,3 +267,64 @@ def summarise(records: list[dict]) -> dict:
             out[k] = {"min": float(v.min()), "median": float(np.median(v)),
                       "p95": float(np.percentile(v, 95)), "max": float(v.max())}
     return out
+
+
+# ----- cases: one scenario under a list of parameter settings (cosim study) ----------------
+
+CASE_SUMMARY = ("events", "events_by_region", "pressure_error_max_after_transient_MPa",
+                "pressure_error_mean_after_transient_MPa",
+                "sr_deviation_max_after_transient_events_per_yr",
+                "sr_deviation_mean_after_transient_events_per_yr", "well_rate_max_m3_per_s",
+                "balance_gap_Mm3", "demand_volume_Mm3", "physical_total_Mm3",
+                "events_uncontrolled", "events_background", "wall_time_s")
+
+
+def run_case(scenario_json: dict, settings: dict, fmus: dict[str, bytes]) -> dict:
+    """One run of the scenario with ``settings`` ({"controller.Q_max": 10.0, ...}),
+    never raising: the summary's CASE_SUMMARY entries, or the error."""
+    _drop_fmu_resources_from_path()
+    from .simulation import simulate
+    start = time.perf_counter()
+    out = {"settings": settings, "worker_pid": os.getpid()}
+    try:
+        summary = simulate(scenario_from_json(scenario_json), fmus=_fmu_folder(fmus),
+                           build=False, set=settings, record=False).summary
+        out.update({k: summary[k] for k in CASE_SUMMARY if k in summary})
+    except Exception as exc:  # reported, not lost
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        out["traceback"] = traceback.format_exc(limit=5)
+    out["wall_time_s"] = time.perf_counter() - start
+    return out
+
+
+def run_cases(scenario: Scenario, cases: list[dict], fmu_dir: Path,
+              scheduler: str | None = None, workers: int | None = None, progress=None,
+              build: bool = True) -> list[dict]:
+    """Every case on Dask (a local cluster unless ``scheduler`` names one), in order."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from .fmus import geometry_dir, locate_fmus
+    base = Path(fmu_dir)
+    paths = locate_fmus(base, build, geometry=scenario.geometry)
+    sub = geometry_dir(base, scenario.geometry).relative_to(base)
+    fmus = {str(sub / p.name): p.read_bytes() for p in paths}
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers or min(len(cases), os.cpu_count() or 1),
+                               threads_per_worker=1, processes=True, dashboard_address=None)
+    client = Client(scheduler or cluster)
+    try:
+        scenario_json = scenario.to_json()
+        fmus_future = client.scatter([fmus], broadcast=True)[0]
+        futures = {client.submit(run_case, scenario_json, c, fmus_future, pure=False): i
+                   for i, c in enumerate(cases)}
+        results = [None] * len(cases)
+        for n, future in enumerate(as_completed(list(futures)), start=1):
+            results[futures[future]] = future.result()
+            if progress:
+                progress(n, len(cases))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return results

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from pathlib import Path
 
 import numpy as np
+
+from .files import atomic_write
 
 
 class Table:
@@ -48,15 +49,9 @@ class Table:
         return csv_header(self.names, self.units)
 
     def to_csv(self, path: Path) -> Path:
-        """Written as ``path.partial`` and renamed: never half a file."""
-        path = Path(path)
-        partial = path.with_name(path.name + ".partial")
-        with open(partial, "w", encoding="utf-8") as f:
-            f.write(self.header())
-            # repr round-trips a float64 exactly
-            f.write("".join(",".join(map(repr, r)) + "\n" for r in self.rows.tolist()))
-        os.replace(partial, path)
-        return path
+        # repr round-trips a float64 exactly
+        return atomic_write(path, self.header() + "".join(",".join(map(repr, r)) + "\n"
+                                                           for r in self.rows.tolist()))
 
     @classmethod
     def from_csv(cls, path: Path) -> "Table":
@@ -81,9 +76,3 @@ def csv_header(names: list[str], units: list[str]) -> str:
     w.writerow(units)
     return buffer.getvalue()
 
-
-def atomic_write(path: Path, text: str) -> None:
-    path = Path(path)
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text, encoding="utf-8")
-    os.replace(partial, path)

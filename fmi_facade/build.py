@@ -7,7 +7,9 @@ sources and of the geometry, used to reuse an FMU that is up to date.
 """
 from __future__ import annotations
 
+import ast
 import hashlib
+import subprocess
 import sys
 import tempfile
 import warnings
@@ -18,9 +20,12 @@ import pythonfmu
 from pythonfmu import FmuBuilder
 
 from .model_description import model_description
+from .native import python_config
 from .variables import SECONDS_PER_DAY, SECONDS_PER_YEAR
 
 FINGERPRINT_ENTRY = "resources/fingerprint.txt"
+#: the default experiment: about 31 years, a whole number of its 1-day steps
+DEFAULT_STOP = round(31 * SECONDS_PER_YEAR / SECONDS_PER_DAY) * SECONDS_PER_DAY
 #: sha256 of the geometry file the FMU was built with, for masters to check
 GEOMETRY_ENTRY = "resources/geometry.sha256"
 
@@ -39,6 +44,23 @@ from {module} import {name} as _Facade
 class {name}(_Facade):
     pass
 """
+# An FMU built for a geometry file other than the installed one: the facade's subclass
+# for that file, whose text the script carries (every FMU of one process shares the
+# host's modules, so the geometry cannot be a module-level setting).
+SCRIPT_FOR_GEOMETRY = """import fmi_facade.slave as _slave
+
+_slave.hold_reference(globals())  # one per execution: balances pythonfmu's release
+
+from {module} import {facade} as _Facade
+
+_GEOMETRY_FILE = {geometry!r}
+
+
+class {name}(_Facade.for_geometry(_GEOMETRY_FILE)):
+    pass
+"""
+#: the geometry file an FMU was built for, when it is not the installed one
+GEOMETRY_FILE_ENTRY = "resources/geometry.toml"
 _SOURCE_SUFFIXES = {".py", ".toml", ".csv", ".c"}
 
 
@@ -80,68 +102,202 @@ def fmu_geometry(fmu: Path) -> str | None:
     return fmu_fingerprint(fmu, GEOMETRY_ENTRY)
 
 
+#: pythonfmu's run-time modules, the only part of it an FMU ships (not its builder)
+PYTHONFMU_RUNTIME = ("_version.py", "default_experiment.py", "enums.py", "fmi2slave.py",
+                     "logmsg.py", "variables.py")
+PYTHONFMU_INIT = '''"""pythonfmu\'s run-time part, as shipped in this FMU (its builder is not)."""
+from ._version import __version__
+from .enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from .fmi2slave import Fmi2Slave
+from .variables import Boolean, Integer, Real, String
+from .default_experiment import DefaultExperiment
+'''
+PYTHON_CONFIG_ENTRY = "resources/python.txt"
+
+
+def imported_files(entry_modules: list[str], packages: list[Path]) -> set[str]:
+    """The files (``pkg/mod.py``, relative to the packages' parent) that ``entry_modules``
+    import, directly or not, within ``packages``, with their packages' ``__init__.py``:
+    what an FMU must ship. Imports are read with ``ast`` wherever they are (module level,
+    functions)."""
+    roots = {Path(p).name: Path(p) for p in packages}
+
+    def file_of(module: str) -> Path | None:
+        parts = module.split(".")
+        if parts[0] not in roots:
+            return None
+        base = roots[parts[0]].parent.joinpath(*parts)
+        for f in (base.with_suffix(".py"), base / "__init__.py"):
+            if f.is_file():
+                return f
+        return None
+
+    seen: set[Path] = set()
+    todo = list(entry_modules)
+    while todo:
+        module = todo.pop()
+        f = file_of(module)
+        if f is None or f in seen:
+            continue
+        seen.add(f)
+        parts = module.split(".")
+        todo += [".".join(parts[:i]) for i in range(1, len(parts))]  # parent packages
+        package = parts if f.name == "__init__.py" else parts[:-1]
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                todo += [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    prefix = package[: len(package) - node.level + 1]
+                    base = ".".join(prefix + ([base] if base else []))
+                todo.append(base)
+                todo += [f"{base}.{a.name}" for a in node.names]  # submodules
+    return {next(f.relative_to(r.parent) for r in roots.values() if f.is_relative_to(r))
+            .as_posix() for f in seen}
+
+
+def _keep(name: str, code: set[str]) -> bool:
+    """Whether an entry of pythonfmu's raw FMU goes into ours."""
+    if name.startswith("binaries/win64/"):
+        return False  # pythonfmu's Windows binary, without our layer, never tried
+    if not name.startswith("resources/") or not shipped(name):
+        return True
+    rel = name[len("resources/"):]
+    top = rel.split("/")[0]
+    if top == "pythonfmu":
+        return rel.split("/")[-1] in PYTHONFMU_RUNTIME
+    if rel.endswith(".py") and "/" in rel:
+        return rel in code
+    if rel.endswith(".c"):
+        return False
+    if "/" in rel:  # data files (geometry, production) of the packages that are imported
+        return any(c.split("/")[0] == top for c in code)
+    return True
+
+
 def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], out_dir: Path,
-              model_description: bytes, print_: str, geometry_digest: str) -> Path:
+              model_description: bytes, print_: str, geometry_digest: str,
+              geometry_raw: bytes | None = None) -> Path:
     """Write ``out_dir/<model_identifier>.fmu``; ``print_`` is the build fingerprint."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{model_identifier}.fmu"
+    code = imported_files([facade_module, "fmi_facade.slave"], packages)
     with tempfile.TemporaryDirectory(prefix="fmubuild_") as tmp:
         tmp = Path(tmp)
         script = tmp / f"{model_identifier}.py"
-        script.write_text(SCRIPT.format(module=facade_module, name=model_identifier))
+        if geometry_raw is None:
+            script.write_text(SCRIPT.format(module=facade_module, name=model_identifier))
+        else:
+            # its own model identifier (FACADE_<digest>): FMUs of one process find their
+            # class by the script's module name, so two geometries must not share it
+            script.write_text(SCRIPT_FOR_GEOMETRY.format(
+                module=facade_module, name=model_identifier,
+                facade=model_identifier.split("_", 1)[0],
+                geometry=geometry_raw.decode("utf-8")))
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=packages)
         linux = f"binaries/linux64/{model_identifier}.so"
-        shim = _native_shim(raw, linux, tmp)
+        layer = _native_layer(raw, linux, model_identifier, tmp)
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
-                if item.filename in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY) \
-                        or not shipped(item.filename):
+                name = item.filename
+                if name in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY,
+                            PYTHON_CONFIG_ENTRY) or not _keep(name, code):
                     continue
-                if shim and item.filename == linux:
-                    dst.writestr(item, shim[0].read_bytes())  # the patched binary
+                if name == "resources/pythonfmu/__init__.py":
                     continue
-                dst.writestr(item, src.read(item.filename))
-            if shim:
-                dst.write(shim[1], f"binaries/linux64/{shim[1].name}")
+                if layer and name == linux:
+                    for path in layer:  # the layer as the FMU's binary, pythonfmu's beside it
+                        dst.write(path, f"binaries/linux64/{path.name}")
+                    continue
+                dst.writestr(item, src.read(name))
+            dst.writestr("resources/pythonfmu/__init__.py", PYTHONFMU_INIT)
+            dst.writestr(PYTHON_CONFIG_ENTRY, python_config(sys.executable))
             dst.writestr("modelDescription.xml", model_description)
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
             dst.writestr(GEOMETRY_ENTRY, geometry_digest + "\n")
+            if geometry_raw is not None:
+                dst.writestr(GEOMETRY_FILE_ENTRY, geometry_raw)
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
 
 
-def _native_shim(raw: Path, linux_binary: str, tmp: Path):
-    """(patched binary, helper library), or None with a warning when the helper cannot
-    be built here: the FMU then runs in Python hosts (fmpy) only."""
-    from .native import NativeBuildError, add_python_shim
+def _native_layer(raw: Path, linux_binary: str, identifier: str, tmp: Path):
+    """(our layer, pythonfmu's binary renamed), or None with a warning when the layer
+    cannot be compiled here: the FMU then has pythonfmu's binary alone, which loads in
+    fmpy only and reports refusals as logged errors under fmi2OK."""
+    from .native import NativeBuildError, add_layer
     if not sys.platform.startswith("linux"):
         return None
-    binary = tmp / Path(linux_binary).name
+    folder = tmp / "linux64"
+    folder.mkdir()
+    inner = folder / f"{identifier}_pythonfmu.so"
     with zipfile.ZipFile(raw) as z:
-        binary.write_bytes(z.read(linux_binary))
+        inner.write_bytes(z.read(linux_binary))
     try:
-        return binary, add_python_shim(binary)
+        return add_layer(folder, identifier), inner
     except NativeBuildError as exc:
-        warnings.warn(f"{Path(linux_binary).name}: built without the helper for non-Python "
-                      f"hosts ({exc}); it will load in fmpy only", stacklevel=3)
+        warnings.warn(f"{identifier}: built without its FMI layer ({exc}); it will load in "
+                      f"fmpy only", stacklevel=3)
         return None
+
+
+def retarget(fmu: str | Path, python: str | Path) -> Path:
+    """Point a built FMU at another interpreter (``resources/python.txt``: ``python =``
+    that interpreter, and the build-time one removed), after checking that it is the
+    right version and imports what the FMU needs. Rewrites the FMU in place, atomically."""
+    from .native import MODULES, python_config
+    fmu, python = Path(fmu), Path(python)
+    if not fmu.is_file():
+        raise FileNotFoundError(f"{fmu}: no such FMU")
+    exe = python if python.is_absolute() else Path.cwd() / python
+    minor = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    with zipfile.ZipFile(fmu) as z:
+        if PYTHON_CONFIG_ENTRY not in z.namelist():
+            raise ValueError(f"{fmu}: not an FMU of this toolkit with a {PYTHON_CONFIG_ENTRY} "
+                             f"(rebuild it with 'cosim build')")
+        with tempfile.TemporaryDirectory(prefix="retarget_") as tmp:
+            z.extractall(tmp, [n for n in z.namelist() if n.startswith("resources/pythonfmu/")])
+            check = ("import sys, importlib; sys.path.insert(0, sys.argv[1]); "
+                     "v = '%d.%d' % sys.version_info[:2]; "
+                     f"assert v == '{minor}', 'it is Python ' + v + ', the FMU needs {minor}'; "
+                     f"[importlib.import_module(m) for m in {list(MODULES)!r}]")
+            try:
+                run = subprocess.run([str(exe), "-c", check, str(Path(tmp) / "resources")],
+                                     capture_output=True, text=True, timeout=300)
+            except OSError as exc:
+                raise ValueError(f"--python {python}: cannot run it ({exc.strerror})") from None
+        if run.returncode:
+            last = (run.stderr.strip().splitlines() or ["it failed"])[-1]
+            raise ValueError(f"--python {python}: {last}")
+        partial = fmu.with_name(f".{fmu.name}.partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in z.infolist():
+                if item.filename != PYTHON_CONFIG_ENTRY:
+                    dst.writestr(item, z.read(item.filename))
+            dst.writestr(PYTHON_CONFIG_ENTRY, python_config(None, str(exe)))
+    partial.replace(fmu)
+    return fmu
 
 
 def build_if_stale(facade_module: str, model_identifier: str, table_factory, description: str,
                    packages: list[Path], out_dir: str | Path, force: bool = False,
-                   geometry_digest: str = "") -> Path:
+                   geometry_digest: str = "", geometry_raw: bytes | None = None) -> Path:
     """``out_dir/<model_identifier>.fmu``, rebuilt only when its sources changed.
 
-    ``table_factory()`` gives the variable table; it is called only when building."""
+    ``table_factory()`` gives the variable table; it is called only when building.
+    ``geometry_raw``: the bytes of a geometry file other than the installed one, which
+    the FMU then carries (its script and ``resources/geometry.toml``)."""
     target = Path(out_dir) / f"{model_identifier}.fmu"
-    print_ = fingerprint(packages, extra=model_identifier)
+    print_ = fingerprint(packages, extra=model_identifier + (
+        "" if geometry_raw is None else ":" + geometry_digest))
     if not force and fmu_fingerprint(target) == print_:
         return target
     xml = model_description(table_factory(), model_identifier, description, print_,
-                            default_step=SECONDS_PER_DAY, default_stop=31 * SECONDS_PER_YEAR,
+                            default_step=SECONDS_PER_DAY, default_stop=DEFAULT_STOP,
                             generation_tool=f"induced-seismicity toolkit (pythonfmu "
                                             f"{pythonfmu.__version__} + fmi_facade)")
     return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml, print_,
-                     geometry_digest)
+                     geometry_digest, geometry_raw)

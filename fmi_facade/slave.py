@@ -1,22 +1,24 @@
 """Shared FMI plumbing for the pythonfmu slaves: values by reference, calling-sequence
 checks, errors that never crash the host, and pickle-free state.
 
-How errors reach the host through the pythonfmu 0.7 C++ wrapper:
-  * ``do_step`` returning ``False`` gives **fmi2Discard**. Bad inputs (NaN, Inf), a
-    non-positive or non-finite step, a step that does not start at the current time and a
-    step whose result would not be finite take this path: a log message names the cause
-    and the state is left untouched, so the master may retry with other inputs.
-  * Every other refusal (invalid parameters at fmi2ExitInitializationMode, a call in a
-    state where FMI 2.0 forbids it, an unknown value reference, a state blob that is not
-    ours) is logged with status **fmi2Error** and the call is ignored; after invalid
-    parameters the instance is in the ``error`` state and every later doStep is
-    discarded with the reason. The call itself returns fmi2OK: the wrapper's only other
-    path is a Python exception, which it turns into fmi2Fatal after releasing objects it
-    still uses, and that corrupted the host's heap in our tests (a segfault in the garbage
-    collector of a pytest host, seen here). Our master (``cosim.fmu_instance``) treats an
-    error logged during a call as a failed call.
-  * Log text is escaped for printf (``%`` -> ``%%``), since the wrapper uses it as a
-    format string.
+How errors reach the host. The FMU's binary is our C layer (fmi_facade/native) in front
+of pythonfmu 0.7's; the slave records the outcome of each call in a struct the layer
+shares with it (:mod:`fmi_facade.outcome`), and the layer returns that status and logs
+the reason, whatever loggingOn says:
+  * **fmi2Discard** for a step that may be retried: a non-finite input, a step that would
+    need more than the allowed sub-steps, a result that would not be finite. The state
+    is left untouched and fmi2Terminated stays false.
+  * **fmi2Error** for every other refusal: invalid parameters at
+    fmi2ExitInitializationMode (the instance then enters the ``error`` state, left by
+    fmi2Reset), a call in a state where FMI 2.0 forbids it, an unknown value reference,
+    a set of an output, a non-positive step or one that does not start at the FMU's time,
+    a state blob that is not ours. The call changes nothing.
+  * No Python exception ever reaches pythonfmu: its exception path (fmi2Fatal) releases
+    objects it still uses, which corrupted the host's heap in our tests (a segfault in the
+    garbage collector of a pytest host, seen here).
+Without the layer (a slave created in Python) the reason goes to pythonfmu's log with
+status fmi2Error and the call returns fmi2OK. Log text is escaped for printf (``%`` ->
+``%%``), since the wrapper uses it as a format string.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
+from . import outcome as _outcome
 from . import state_blob
 from .variables import VariableTable
 
@@ -53,8 +56,8 @@ def _entry(refused_value):
             except _Refused:
                 pass
             except Exception as exc:  # a bug must not take the host down
-                self.log(_escape(f"internal error in {method.__name__}: "
-                                 f"{type(exc).__name__}: {exc}"), Fmi2Status.error)
+                self._report(_outcome.ERROR, f"internal error in {method.__name__}: "
+                                             f"{type(exc).__name__}: {exc}")
             return refused_value(*args)
         entry.__name__ = method.__name__
         entry.__doc__ = method.__doc__
@@ -103,6 +106,7 @@ class TableSlave(Fmi2Slave):
     START_TOLERANCE = 1e-9  # relative mismatch allowed between t and the FMU's time
 
     def __init__(self, **kwargs):
+        self._outcome = _outcome.claim()
         super().__init__(**kwargs)
         self.values = np.array(self.TABLE.start_values(), dtype=float)
         self._types = [v.type for v in self.TABLE.rows]
@@ -139,9 +143,27 @@ class TableSlave(Fmi2Slave):
     def restore_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         """Inverse of :meth:`model_arrays`, after :meth:`build` for the same parameters."""
 
+    @property
+    def phase(self) -> str:
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: str) -> None:
+        self._phase = value
+        if self._outcome is not None:  # the layer checks fmi2SetupExperiment with it
+            self._outcome.phase = PHASES.index(value)
+
     # ----- errors -------------------------------------------------------------------------
+    def _report(self, status: int, message: str) -> None:
+        """The reason of a refusal: to the layer, which returns ``status`` and logs it, or
+        (no layer) to pythonfmu's log."""
+        if self._outcome is not None:
+            _outcome.record(self._outcome, status, message)
+        else:
+            self.log(_escape(message), Fmi2Status.error)
+
     def _fail(self, message: str):
-        self.log(_escape(message), Fmi2Status.error)
+        self._report(_outcome.ERROR, message)
         raise _Refused(message)
 
     def _require_phase(self, call: str, *allowed: str) -> None:
@@ -210,15 +232,13 @@ class TableSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if self.phase != "step":
             reason = f": {self.error}" if self.phase == "error" else ""
-            self.log(_escape(f"fmi2DoStep is not allowed in the {self.phase} state{reason}"),
-                     Fmi2Status.error)
-            return False
+            self._fail(f"fmi2DoStep is not allowed in the {self.phase} state{reason}")
         if not (math.isfinite(step_size) and step_size > 0):
-            return self._refuse(f"fmi2DoStep: communication step size {step_size} must be "
-                                f"positive and finite")
+            self._fail(f"fmi2DoStep: communication step size {step_size} must be positive "
+                       f"and finite; the state is unchanged")
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
-            return self._refuse(f"fmi2DoStep: step starts at t = {current_time} s but the "
-                                f"FMU is at t = {self.time} s")
+            self._fail(f"fmi2DoStep: step starts at t = {current_time} s but the FMU is at "
+                       f"t = {self.time} s; the state is unchanged")
         # The result is checked for finiteness; numpy's overflow warnings would only
         # print to the host's stderr.
         with np.errstate(all="ignore"):
@@ -229,7 +249,8 @@ class TableSlave(Fmi2Slave):
         return True
 
     def _refuse(self, message: str) -> bool:
-        self.log(_escape(message + "; the state is unchanged"), Fmi2Status.error)
+        """fmi2Discard: the step may be retried (other inputs, a shorter step)."""
+        self._report(_outcome.DISCARD, message + "; the state is unchanged")
         return False
 
     @_entry(_none)

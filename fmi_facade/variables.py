@@ -13,6 +13,11 @@ from dataclasses import dataclass, field
 
 from reservoir.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 
+#: the declared min of a Real that must be > 0: FMI 2.0's min is inclusive, so min = 0
+#: would promise that 0 is accepted. The smallest positive double (subnormal) is exactly
+#: the smallest value that "> 0" accepts.
+POSITIVE = 5e-324
+
 
 @dataclass(frozen=True)
 class Unit:

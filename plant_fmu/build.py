@@ -13,7 +13,13 @@ from . import fmu as plant_facade
 PACKAGES = [Path(p.__file__).parent for p in (plant_fmu, reservoir, fmi_facade)]
 
 
-def build_plant_fmu(out_dir: str | Path, force: bool = False) -> Path:
+def build_plant_fmu(out_dir: str | Path, force: bool = False, geometry=None) -> Path:
+    """``geometry``: a geometry file other than the installed one (the FMU carries it)."""
     cls = plant_facade.ReservoirPlant
-    return build_if_stale("plant_fmu.fmu", plant_facade.MODEL_IDENTIFIER, lambda: cls.TABLE,
-                          cls.description, PACKAGES, out_dir, force, cls.DIGEST)
+    raw, identifier = None, plant_facade.MODEL_IDENTIFIER
+    if geometry is not None and Path(geometry).read_bytes() != cls.GEOMETRY.raw:
+        raw = Path(geometry).read_bytes()
+        cls = cls.for_geometry(raw)
+        identifier = f"{identifier}_{cls.DIGEST[:8]}"  # cosim.fmus.model_identifier
+    return build_if_stale("plant_fmu.fmu", identifier, lambda: cls.TABLE,
+                          cls.description, PACKAGES, out_dir, force, cls.DIGEST, raw)

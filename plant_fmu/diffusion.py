@@ -33,9 +33,11 @@ DENSE_MAX_NODES = 500
 
 class _Dense:
     def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: np.ndarray):
-        lu = splu(sp.csc_matrix(A))
-        self.P = lu.solve(M.toarray())  # A^-1 M
-        self.G = lu.solve(np.asarray(S))  # A^-1 S
+        n = M.shape[0]
+        # one dense LAPACK solve for [A^-1 M, A^-1 S]: a few ms at these sizes, where
+        # SuperLU with many right-hand sides took 0.1 s
+        PG = np.linalg.solve(A.toarray(), np.hstack([M.toarray(), np.asarray(S)]))
+        self.P, self.G = np.ascontiguousarray(PG[:, :n]), np.ascontiguousarray(PG[:, n:])
 
     def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:
         return dt * (self.G @ Q)
@@ -46,7 +48,12 @@ class _Dense:
 
 class _Sparse:
     def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: sp.csr_matrix):
-        self.lu, self.M, self.S = splu(sp.csc_matrix(A)), M, S
+        # A is symmetric positive definite: a symmetric ordering and no pivoting give
+        # less fill than SuperLU's default (at level 4, 6.1e6 against 7.7e6 entries in
+        # L + U, and a solve 0.7 times as long, measured here)
+        self.lu = splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options=dict(SymmetricMode=True))
+        self.M, self.S = M, S
 
     def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:
         return dt * (self.S @ Q)

@@ -13,7 +13,7 @@ import numpy as np
 
 from fmi_facade import state_blob
 from fmi_facade.slave import TableSlave
-from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
+from fmi_facade.variables import POSITIVE, SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
 from reservoir.parameters import PlantParameters
 
@@ -30,26 +30,27 @@ _P = PlantParameters()
 def plant_table(geometry: Geometry) -> VariableTable:
     par = dict(causality="parameter", variability="fixed")
     rows = [
-        Var("diffusivity", unit="m2/s", display_unit="km2/h", start=_P.diffusivity, min=0.0,
+        Var("diffusivity", unit="m2/s", display_unit="km2/h", start=_P.diffusivity, min=POSITIVE,
             description="hydraulic diffusivity c_hy (paper 4.4e-2 km2/h)", **par),
         Var("compressibility", unit="1/Pa", display_unit="1/MPa", start=_P.compressibility,
-            min=0.0, description="mixture compressibility beta (paper 5.7e-4 1/MPa)", **par),
-        Var("thickness", unit="m", start=_P.thickness, min=0.0,
+            min=POSITIVE, description="mixture compressibility beta (paper 5.7e-4 1/MPa)", **par),
+        Var("thickness", unit="m", start=_P.thickness, min=POSITIVE,
             description="reservoir thickness h of the depth average", **par),
-        Var("gamma1_max", unit="1/Pa", display_unit="1/MPa", start=_P.gamma1_max, min=0.0,
+        Var("gamma1_max", unit="1/Pa", display_unit="1/MPa", start=_P.gamma1_max, min=POSITIVE,
             description="gamma_1^M in gamma_1(x) = gamma_1^M d(x) (paper 4.7 1/MPa)", **par),
-        Var("gamma2", unit="1", start=_P.gamma2, min=0.0,
+        Var("gamma2", unit="1", start=_P.gamma2, min=POSITIVE,
             description="gamma_2, inverse characteristic number of events [1/event]", **par),
         Var("background_rate", unit="1/s", display_unit="events/yr", start=_P.background_rate,
-            min=0.0, description="background seismicity rate R* (paper 0.99 events/yr)", **par),
+            min=POSITIVE, description="background seismicity rate R* (paper 0.99 events/yr)",
+            **par),
         Var("initial_pressure", unit="Pa", display_unit="MPa", start=_P.initial_pressure,
             description="uniform initial pressure u^0", **par),
         Var("refinement", unit="1", type="Integer", start=_P.refinement, min=0, max=6,
             description="mesh refinement level; each level splits every triangle into four",
             **par),
-        Var("max_step", unit="s", display_unit="d", start=_P.max_step, min=0.0,
+        Var("max_step", unit="s", display_unit="d", start=_P.max_step, min=POSITIVE,
             description="largest internal time step", **par),
-        Var("density_width_scale", unit="1", start=_P.density_width_scale, min=0.0,
+        Var("density_width_scale", unit="1", start=_P.density_width_scale, min=POSITIVE,
             description="multiplies the width of the event density d(x) (its spatial scale)",
             **par),
     ]
@@ -62,22 +63,42 @@ def plant_table(geometry: Geometry) -> VariableTable:
         rows.append(Var(f"y_u[{k + 1}]", unit="Pa", display_unit="MPa",
                         initial_depends_on=("initial_pressure",),
                         description=f"average pressure over region {region.name}", **out))
+    where = "given in the geometry file" if geometry.explicit_seismicity_region else \
+        "complement of the pressure regions"
     rows += [
         Var("y_R[1]", unit="1/s", display_unit="events/yr", initial_depends_on=("background_rate",),
             description=f"average seismicity rate over the {geometry.seismicity_region_name} "
-                        f"region (complement of the pressure regions)", **out),
+                        f"region ({where})", **out),
         Var("u_mean", unit="Pa", display_unit="MPa", initial_depends_on=("initial_pressure",),
             description="reservoir-average pressure", **out),
         Var("R_mean", unit="1/s", display_unit="events/yr", initial_depends_on=("background_rate",),
             description="reservoir-average seismicity rate", **out),
         Var("events", unit="1", initial_depends_on=(),
-            description="cumulative number of events since the start (time integral of R_mean)",
-            **out),
+            description="cumulative number of events since the plant's seismicity clock "
+                        "started (its start, or R = R* at the scenario's start; a spun-up "
+                        "plant with the history start counts from 1963): the time integral "
+                        "of R_mean. A run's own events are its last minus first value", **out),
     ]
+    rows += [Var(f"events_region[{i + 1}]", unit="1", initial_depends_on=(),
+                 description=f"the share of events from region {name}: (A_i/A) times the "
+                             f"time integral of its average seismicity rate", **out)
+             for i, name in enumerate(geometry.event_region_names)]
     return VariableTable(rows)
 
 
 _GEOMETRY = _cached_geometry(str(DEFAULT_GEOMETRY))
+_BY_DIGEST: dict = {}
+
+
+def _geometry_of(raw: bytes) -> Geometry:
+    """The geometry parsed from a file's bytes, once per process (so the discretisation
+    caches, keyed by the geometry object, are reused)."""
+    import hashlib
+    from reservoir.geometry import parse_geometry
+    digest = hashlib.sha256(raw).hexdigest()
+    if digest not in _BY_DIGEST:
+        _BY_DIGEST[digest] = parse_geometry(raw)
+    return _BY_DIGEST[digest]
 PARAMETER_NAMES = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
                    "background_rate", "initial_pressure", "refinement", "max_step",
                    "density_width_scale")
@@ -86,6 +107,15 @@ PARAMETER_NAMES = ("diffusivity", "compressibility", "thickness", "gamma1_max", 
 class ReservoirPlant(TableSlave):
     TABLE = plant_table(_GEOMETRY)
     DIGEST = _GEOMETRY.digest
+    GEOMETRY = _GEOMETRY
+
+    @classmethod
+    def for_geometry(cls, raw: str | bytes) -> type:
+        """This facade for the geometry file whose text is ``raw`` (an FMU built for a
+        geometry other than the installed one carries it in its script)."""
+        geometry = _geometry_of(raw.encode("utf-8") if isinstance(raw, str) else raw)
+        return type(cls.__name__, (cls,), {"TABLE": plant_table(geometry),
+                                           "DIGEST": geometry.digest, "GEOMETRY": geometry})
     author = "induced-seismicity co-simulation toolkit"
     description = "Depth-averaged reservoir pressure diffusion with a logistic seismicity rate"
 
@@ -95,7 +125,9 @@ class ReservoirPlant(TableSlave):
         self._param_vrs = [t.vr(n) for n in PARAMETER_NAMES]
         self._q_vrs = t.vrs("Q")
         first_out = t.vr("y_u[1]")
-        self._out_vrs = list(range(first_out, first_out + _GEOMETRY.n_pressure_regions + 4))
+        g = self.GEOMETRY
+        self._out_vrs = list(range(first_out, first_out + g.n_pressure_regions + 4
+                                   + len(g.event_region_names)))
         self.model: ReservoirModel | None = None
 
     def _parameters(self) -> PlantParameters:
@@ -107,7 +139,7 @@ class ReservoirPlant(TableSlave):
     def build(self) -> None:
         params = self._parameters()
         if self.model is None or self.model.params != params:
-            self.model = ReservoirModel(params, _GEOMETRY)
+            self.model = ReservoirModel(params, self.GEOMETRY)
             self._initial_state_from_resources()
 
     def _initial_state_from_resources(self) -> None:
@@ -142,12 +174,16 @@ class ReservoirPlant(TableSlave):
 
     def model_arrays(self) -> dict[str, np.ndarray]:
         s = self.model.state
-        return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events)}
+        return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events),
+                "events_region": self.model.outputs()[self.model.events_index + 1:]}
 
     def restore_arrays(self, arrays) -> None:
         n = self.model.disc.n_nodes
         if arrays["u"].shape != (n,) or arrays["R"].shape != (n,):
             raise ValueError(f"state fields have {arrays['u'].shape[0]} nodes, the mesh {n}")
+        by_region = arrays.get("events_region")
         self.model.state = PlantState(u=arrays["u"].copy(), R=arrays["R"].copy(),
-                                      events=float(arrays["events"]))
+                                      events=float(arrays["events"]),
+                                      events_region=None if by_region is None
+                                      else by_region.copy())
         self.values[self._out_vrs] = self.model.outputs()

@@ -6,8 +6,11 @@ logistic seismicity rate (paper eq:diff2D and eq:SR2D), plain numpy/scipy.
 
 u in Pa, R in events/s, Q_i in m^3/s of reservoir volume (positive = injection), t in s.
 Outputs (eq:output): the region averages of u over the pressure regions, of R over the
-seismicity region, the reservoir averages of u and R, and the cumulative number of events
-N(t) = int R_mean dt (trapezoidal over the sub-steps).
+seismicity region, the reservoir averages of u and R, the cumulative number of events
+N(t) = int R_mean dt (trapezoidal over the sub-steps), and its share from each region,
+N_i(t) = (A_i / A) int y_i dt with y_i the average of R over region i (the pressure
+regions, the seismicity region, then the free remainder if the geometry has one). The
+regions tile the reservoir, so sum_i N_i = N to round-off.
 
 One call of :meth:`ReservoirModel.step` advances a communication step H with Q held
 constant, in n = ceil(H / max_step) equal backward-Euler sub-steps, so the accuracy does
@@ -40,6 +43,8 @@ class PlantState:
     u: np.ndarray  # (N,) Pa
     R: np.ndarray  # (N,) events/s
     events: float  # cumulative events since the start
+    #: cumulative events of each region (A_i/A) int y_i dt; None: zeros
+    events_region: np.ndarray | None = None
 
 
 @lru_cache(maxsize=8)
@@ -73,12 +78,18 @@ class ReservoirModel:
         # FMU's order: y_u = w_i . u, y_R = w_R . R, u_mean, R_mean
         w, mean, zero = self.disc.region_weights, self.disc.mean_weights, \
             np.zeros(self.disc.n_nodes)
-        rows = [np.concatenate([wi, zero]) for wi in w[:-1]] + [
-            np.concatenate([zero, w[-1]]), np.concatenate([mean, zero]),
+        m_u = geometry.n_pressure_regions
+        rows = [np.concatenate([wi, zero]) for wi in w[:m_u]] + [
+            np.concatenate([zero, w[m_u]]), np.concatenate([mean, zero]),
             np.concatenate([zero, mean])]
         self._of_uR = np.array(rows)
+        # (A_i / A) w_i: one product per sub-step gives every region's share of R_mean
+        self._share_of_R = self.disc.region_weights * (self.disc.region_area
+                                                       / self.disc.area)[:, None]
         if not self.diffusion.dense:  # no dense product that grows with the mesh
             self._of_uR = sp.csr_matrix(self._of_uR)
+            self._share_of_R = sp.csr_matrix(self._share_of_R)
+        self.m_u = geometry.n_pressure_regions
         self.state = self.initial_state()
 
     @property
@@ -99,6 +110,13 @@ class ReservoirModel:
         return PlantState(u=np.full(n, self.params.initial_pressure),
                           R=np.full(n, self.params.background_rate), events=0.0)
 
+    def at_background(self, state: PlantState | None = None) -> PlantState:
+        """``state`` (default: the model's) with the seismicity clock restarted: R = R*
+        at every node and no events counted, the pressure field kept."""
+        s = self.state if state is None else state
+        return PlantState(u=s.u.copy(), R=np.full_like(s.R, self.params.background_rate),
+                          events=0.0)
+
     def substeps(self, H: float) -> tuple[int, float]:
         # The tolerance keeps H = k * max_step from taking k + 1 steps through round-off.
         ratio = H / self.params.max_step * (1 - 1e-12)
@@ -117,17 +135,23 @@ class ReservoirModel:
         stepper = self.diffusion.stepper(dt)
         forcing = stepper.forcing(Q, dt)
         u, R, events = state.u, state.R, state.events
+        share = self._share_of_R
+        by_region = np.zeros(share.shape[0]) if state.events_region is None \
+            else state.events_region.copy()
         mean_w = self.disc.mean_weights
         R_mean = float(mean_w @ R)
+        R_share = share @ R
         # g = alpha dt = gamma2 R* dt - gamma1 (u_new - u): the rate u_t times dt, exactly
         drive_dt, gamma2_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt
         for _ in range(n):
             u_new = stepper.step(u, forcing)
             R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt)
             R_mean_new = float(mean_w @ R)
+            R_share_new = share @ R
             events += 0.5 * dt * (R_mean + R_mean_new)
-            u, R_mean = u_new, R_mean_new
-        new = PlantState(u=u, R=R, events=events)
+            by_region += 0.5 * dt * (R_share + R_share_new)
+            u, R_mean, R_share = u_new, R_mean_new, R_share_new
+        new = PlantState(u=u, R=R, events=events, events_region=by_region)
         return new, self._outputs_of(new)
 
     def step(self, Q: np.ndarray, H: float) -> bool:
@@ -137,35 +161,50 @@ class ReservoirModel:
         if float(H) < NEGLIGIBLE_STEP:
             return True
         new, out = self._advance(self._state, np.asarray(Q, float), float(H))
-        if not (math.isfinite(out[-3]) and math.isfinite(out[-2]) and math.isfinite(out[-1])):
+        i = self.m_u + 1
+        if not (math.isfinite(out[i]) and math.isfinite(out[i + 1]) and
+                math.isfinite(out[i + 2])):
             return False
         self._state, self._outputs = new, out
         return True
 
     # ----- outputs (eq:output) -------------------------------------------------------------
     def region_pressures(self, state: PlantState | None = None) -> np.ndarray:
-        return self.outputs(state)[:-4]
+        return self.outputs(state)[:self.m_u]
 
     def seismicity_region_rate(self, state: PlantState | None = None) -> float:
-        return float(self.outputs(state)[-4])
+        return float(self.outputs(state)[self.m_u])
 
     def mean_pressure(self, state: PlantState | None = None) -> float:
-        return float(self.outputs(state)[-3])
+        return float(self.outputs(state)[self.m_u + 1])
 
     def mean_rate(self, state: PlantState | None = None) -> float:
-        return float(self.outputs(state)[-2])
+        return float(self.outputs(state)[self.m_u + 2])
+
+    @property
+    def events_index(self) -> int:
+        """The index of ``events`` in :meth:`outputs` (the region shares follow it)."""
+        return self.m_u + 3
+
+    @property
+    def n_event_regions(self) -> int:
+        return self._share_of_R.shape[0]
 
     def output_names(self) -> list[str]:
         """The names of :meth:`outputs`, as the FMU declares them."""
         m_u = self.geometry.n_pressure_regions
-        return [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]", "u_mean", "R_mean", "events"]
+        return [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]", "u_mean", "R_mean", "events"] \
+            + [f"events_region[{i + 1}]" for i in range(self.n_event_regions)]
 
     def outputs(self, state: PlantState | None = None) -> np.ndarray:
-        """[y_u (m_u), y_R, u_mean, R_mean, events], the FMU's output order."""
+        """[y_u (m_u), y_R, u_mean, R_mean, events, events_region (one per region)], the
+        FMU's output order."""
         return self._outputs.copy() if state is None else self._outputs_of(state)
 
     def _outputs_of(self, s: PlantState) -> np.ndarray:
-        out = np.empty(self._of_uR.shape[0] + 1)
-        out[:-1] = self._of_uR @ np.concatenate((s.u, s.R))
-        out[-1] = s.events
+        n = self._of_uR.shape[0]
+        out = np.empty(n + 1 + self.n_event_regions)
+        out[:n] = self._of_uR @ np.concatenate((s.u, s.R))
+        out[n] = s.events
+        out[n + 1:] = 0.0 if s.events_region is None else s.events_region
         return out

@@ -27,7 +27,8 @@ from .mesh import ReservoirMesh, build_mesh
 
 @dataclass(frozen=True)
 class Discretization:
-    """Matrices and weights for one mesh. Region index m_u is the seismicity region."""
+    """Matrices and weights for one mesh. Region index m_u is the seismicity region, m_u + 1
+    the free remainder (if the geometry has one)."""
 
     mesh: ReservoirMesh
     M: sp.csr_matrix
@@ -61,7 +62,7 @@ def discretize(geometry: Geometry, level: int = 0) -> Discretization:
     F = np.column_stack([_load_on(mesh, s) for s in rmesh.well_support])
     F /= F.sum(axis=0)  # |V_i*| = sum of int phi_j over the support: int B_i dA = 1
 
-    n_regions = geometry.n_pressure_regions + 1
+    n_regions = len(geometry.event_region_names)  # + the free remainder, if any
     loads = np.array([_load_on(mesh, rmesh.element_region == k) for k in range(n_regions)])
     region_area = loads.sum(axis=1)
     well_region = np.array([rmesh.element_region[s][0] for s in rmesh.well_support])

@@ -8,8 +8,15 @@ Checked here (mesh independent):
   * the outline is a simple polygon with positive area;
   * every well lies strictly inside the outline, names are unique;
   * every pressure region lies inside the outline, regions are pairwise disjoint;
-  * every pressure region and the seismicity region (the complement) holds at least one
-    well (paper, Assumption 4).
+  * every pressure region and the seismicity region holds at least one well (paper,
+    Assumption 4).
+
+The seismicity region is the complement of the pressure regions (the paper's section
+4.1), unless ``[seismicity_region]`` gives it explicitly: a circle or a polygon, or
+``density_at_least = d0``, the points where d(x) >= d0 (the high-density core). It
+never overlaps a pressure region (the pressure regions are taken out of it). An
+explicit region leaves a free remainder: its wells belong to no output region, so their
+columns of B0 are zero, and the plant still counts its events apart.
 The mesh-level checks (one well per support triangle, non-empty regions) are in
 :mod:`reservoir.mesh`.
 """
@@ -74,7 +81,11 @@ class Density:
 
     def __call__(self, points_km: np.ndarray) -> np.ndarray:
         r2 = np.sum((np.asarray(points_km, float) - np.asarray(self.center)) ** 2, axis=-1)
-        return self.floor + (1.0 - self.floor) * np.exp(-r2 / (2.0 * self.width_km**2))
+        # float64, not Python floats: a huge width (a scaled one) is the uniform limit
+        # d = 1, not an OverflowError
+        with np.errstate(over="ignore"):
+            spread = 2.0 * np.square(np.float64(self.width_km))
+        return self.floor + (1.0 - self.floor) * np.exp(-r2 / spread)
 
 
 @dataclass(frozen=True, eq=False)  # compared and hashed by identity (holds arrays)
@@ -88,6 +99,34 @@ class Geometry:
     density: Density
     edge_length_km: float
     digest: str  # sha256 of the file bytes: tells which geometry an FMU was built for
+    #: an explicit seismicity region (None: the complement of the pressure regions)
+    seismicity_region: Region | None = None
+    #: the seismicity region as {d(x) >= this} outside the pressure regions (or None)
+    seismicity_density_at_least: float | None = None
+    #: the file's bytes (an FMU built for this geometry carries them)
+    raw: bytes = b""
+
+    @property
+    def explicit_seismicity_region(self) -> bool:
+        return self.seismicity_region is not None or \
+            self.seismicity_density_at_least is not None
+
+    def region_of_point(self, points: np.ndarray) -> np.ndarray:
+        """0..m_u-1 for the pressure regions, m_u for the seismicity region, m_u + 1 for
+        the free remainder (only with an explicit seismicity region)."""
+        points = np.asarray(points, float).reshape(-1, 2)
+        index = self.pressure_region_of_point(points)
+        m_u = self.n_pressure_regions
+        outside = index < 0
+        if not self.explicit_seismicity_region:
+            index[outside] = m_u
+            return index
+        if self.seismicity_region is not None:
+            in_sr = self.seismicity_region.contains(points)
+        else:
+            in_sr = self.density(points) >= self.seismicity_density_at_least
+        index[outside] = np.where(in_sr[outside], m_u, m_u + 1)
+        return index
 
     @property
     def n_wells(self) -> int:
@@ -96,6 +135,13 @@ class Geometry:
     @property
     def n_pressure_regions(self) -> int:
         return len(self.pressure_regions)
+
+    @property
+    def event_region_names(self) -> tuple[str, ...]:
+        """The regions whose events the plant counts apart: the pressure regions, the
+        seismicity region, then the free remainder if the seismicity region is explicit."""
+        return tuple(r.name for r in self.pressure_regions) + (self.seismicity_region_name,) \
+            + (("Free remainder",) if self.explicit_seismicity_region else ())
 
     def pressure_region_of_point(self, points: np.ndarray) -> np.ndarray:
         """Index of the pressure region holding each point, or -1 (seismicity region)."""
@@ -151,6 +197,11 @@ def load_geometry(path: str | Path = DEFAULT_GEOMETRY) -> Geometry:
         raw = source.read_bytes()
     except OSError as exc:
         raise GeometryError(f"{source}: cannot read geometry file ({exc.strerror})") from None
+    return parse_geometry(raw, source)
+
+
+def parse_geometry(raw: bytes, source: Path = Path("<geometry>")) -> Geometry:
+    """A geometry from a file's bytes (``source`` names it in errors)."""
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -184,9 +235,15 @@ def load_geometry(path: str | Path = DEFAULT_GEOMETRY) -> Geometry:
                     for i, r in enumerate(_require(data, "pressure_regions", "top level", source)))
     if not regions:
         raise GeometryError(f"{source}: pressure_regions: need at least one region")
-    _check_regions(outline, regions, positions, names, source)
 
-    sr_name = str(data.get("seismicity_region", {}).get("name", "Complement"))
+    sr = data.get("seismicity_region", {})
+    sr_name = str(sr.get("name", "Complement"))
+    sr_region = sr_density = None
+    if "polygon" in sr or "center" in sr:
+        sr_region = _region(sr, "seismicity_region", source)
+    elif "density_at_least" in sr:
+        sr_density = _positive(sr["density_at_least"], "seismicity_region: density_at_least",
+                               source)
     dens = _require(data, "density", "top level", source)
     density = Density(
         center=tuple(_point(_require(dens, "center", "density", source), "density: center", source)),
@@ -198,11 +255,14 @@ def load_geometry(path: str | Path = DEFAULT_GEOMETRY) -> Geometry:
                             f"(paper, Assumption 3), got {density.floor!r}")
     edge = _positive(_require(data.get("mesh", {}), "edge_length", "mesh", source),
                      "mesh: edge_length", source)
-    return Geometry(
+    geometry = Geometry(
         name=str(data.get("name", source.stem)), outline_km=outline, well_names=names,
         well_positions_km=positions, pressure_regions=regions, seismicity_region_name=sr_name,
         density=density, edge_length_km=edge, digest=hashlib.sha256(raw).hexdigest(),
+        seismicity_region=sr_region, seismicity_density_at_least=sr_density, raw=bytes(raw),
     )
+    _check_regions(outline, regions, positions, names, source, geometry)
+    return geometry
 
 
 def _check_simple(outline: np.ndarray, source: Path) -> None:
@@ -223,7 +283,7 @@ def _segments_cross(p1, p2, q1, q2) -> bool:
             and orient(q1, q2, p1) * orient(q1, q2, p2) < 0)
 
 
-def _check_regions(outline, regions, positions, names, source) -> None:
+def _check_regions(outline, regions, positions, names, source, geometry) -> None:
     # A 0.1 km sampling grid is fine enough for regions of a few km and keeps the check
     # independent of the mesh.
     lo, hi = outline.min(axis=0), outline.max(axis=0)
@@ -249,6 +309,14 @@ def _check_regions(outline, regions, positions, names, source) -> None:
             raise GeometryError(f"{source}: pressure region '{r.name}' holds no well; every "
                                 f"output region needs one (paper, Assumption 4)")
         in_any |= held
-    if in_any.all():
+    if not geometry.explicit_seismicity_region and in_any.all():
         raise GeometryError(f"{source}: the seismicity region (complement of the pressure "
                             f"regions) holds no well (paper, Assumption 4)")
+    if geometry.explicit_seismicity_region:
+        m_u = len(regions)
+        if not (geometry.region_of_point(grid[in_domain]) == m_u).any():
+            raise GeometryError(f"{source}: the seismicity region '{geometry.seismicity_region_name}'"
+                                f" is empty")
+        if not (geometry.region_of_point(positions) == m_u).any():
+            raise GeometryError(f"{source}: the seismicity region '{geometry.seismicity_region_name}'"
+                                f" holds no well (paper, Assumption 4)")

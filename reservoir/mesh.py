@@ -100,7 +100,8 @@ class ReservoirMesh:
     ----------
     mesh : skfem.MeshTri, coordinates in metres.
     element_region : (T,) int, 0..m_u-1 for the pressure regions, m_u for the
-        seismicity region (the complement).
+        seismicity region, m_u + 1 for the free remainder (an explicit seismicity region
+        only).
     well_support : list of (T,) bool masks, the triangles of V_i*.
     """
 
@@ -121,9 +122,14 @@ def build_mesh(geometry: Geometry, level: int = 0) -> ReservoirMesh:
     p0, t0 = base_mesh(geometry.outline_km, geometry.edge_length_km)
     n0 = len(t0)
     centroids = p0[t0].mean(axis=1)
-    base_region = geometry.pressure_region_of_point(centroids)
+    base_region = geometry.region_of_point(centroids)
     m_u = geometry.n_pressure_regions
-    base_region[base_region < 0] = m_u
+    if geometry.explicit_seismicity_region:
+        for k, what in ((m_u, f"the seismicity region '{geometry.seismicity_region_name}'"),
+                        (m_u + 1, "the free remainder (outside every output region)")):
+            if not np.any(base_region == k):
+                raise GeometryError(f"{what} contains no mesh triangle; change the "
+                                    f"seismicity region or reduce mesh.edge_length")
     for k, region in enumerate(geometry.pressure_regions):
         if not np.any(base_region == k):
             raise GeometryError(f"pressure region '{region.name}' contains no mesh triangle; "
@@ -140,8 +146,7 @@ def build_mesh(geometry: Geometry, level: int = 0) -> ReservoirMesh:
         raise GeometryError(f"wells {shared[0]} share one support triangle; move them apart "
                             f"or reduce mesh.edge_length")
     for i, e in enumerate(base_support):
-        expected = geometry.pressure_region_of_point(geometry.well_positions_km[i])[0]
-        expected = m_u if expected < 0 else expected
+        expected = geometry.region_of_point(geometry.well_positions_km[i])[0]
         if base_region[e] != expected:
             raise GeometryError(f"the support triangle of well '{geometry.well_names[i]}' is not "
                                 f"inside the region that holds the well; move the well away from "

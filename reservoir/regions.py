@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .fem import discretize
-from .geometry import DEFAULT_GEOMETRY, load_geometry
+from .geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 
 #: demand-row slots of the controller and signals interfaces (D[1..N_R_MAX]); the
 #: controller's ``n_demand`` says how many a design uses
@@ -35,6 +35,10 @@ class OutputRegions:
     well_names: tuple[str, ...]
     #: sha256 of the geometry file
     digest: str
+    #: the reservoir's area [m^2] (more than area.sum() when a free remainder is left)
+    total_area: float = 0.0
+    #: the geometry file (None: given as bytes)
+    path: str | None = None
 
     @property
     def m(self) -> int:
@@ -47,15 +51,36 @@ class OutputRegions:
 
 @lru_cache(maxsize=4)
 def output_regions(path: str | Path = DEFAULT_GEOMETRY) -> OutputRegions:
-    geometry = load_geometry(path)
+    return regions_of(load_geometry(path), str(path))
+
+
+_BY_DIGEST: dict[str, OutputRegions] = {}
+
+
+def regions_of(geometry: Geometry, path: str | None = None) -> OutputRegions:
+    """The output regions of a geometry (kept per geometry digest). A well of the free
+    remainder has no incidence: its column of B0 is zero."""
+    if geometry.digest in _BY_DIGEST:
+        return _BY_DIGEST[geometry.digest]
     disc = discretize(geometry, 0)
     m = geometry.n_pressure_regions + 1
     incidence = np.zeros((m, geometry.n_wells))
-    incidence[disc.well_region, np.arange(geometry.n_wells)] = 1.0
+    held = disc.well_region < m
+    incidence[disc.well_region[held], np.flatnonzero(held)] = 1.0
     sign = np.ones(m)
     sign[-1] = -1.0
     names = tuple(r.name for r in geometry.pressure_regions) + (geometry.seismicity_region_name,)
-    area = disc.region_area.copy()
+    area = disc.region_area[:m].copy()
     for a in (area, sign, incidence):
         a.flags.writeable = False
-    return OutputRegions(names, area, sign, incidence, geometry.well_names, geometry.digest)
+    regions = OutputRegions(names, area, sign, incidence, geometry.well_names, geometry.digest,
+                            disc.area, path)
+    _BY_DIGEST[geometry.digest] = regions
+    return regions
+
+
+def regions_by_digest(digest: str) -> OutputRegions:
+    """The regions of a geometry already read (:func:`output_regions`, :func:`regions_of`)."""
+    if digest not in _BY_DIGEST:
+        output_regions()
+    return _BY_DIGEST[digest]

@@ -44,7 +44,7 @@ def test_run_history_and_list(tmp_path, fmu_dir):
     r = cosim("list")
     assert r.returncode == 0
     assert [line.split()[0] for line in r.stdout.splitlines()] == \
-        ["history", "scenario-1", "scenario-2"]
+        ["history", "scenario-1", "scenario-1-feasible", "scenario-2", "scenario-2-feasible"]
 
 
 @pytest.mark.parametrize("args,message", [

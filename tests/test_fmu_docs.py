@@ -105,7 +105,7 @@ def test_readme_cites_the_paper_by_title_not_by_path(path):
 def test_readme_says_how_the_reference_is_regenerated(folder):
     text = (fmu_docs.ROOT / folder / "readme.md").read_text(encoding="utf-8")
     assert "python -m cosim.reference --update" in text and "regression guard" in text
-    assert "fmi_facade/native/__init__.py" in text and "simulate_fmu" in text
+    assert "fmi_facade/native/cosim_fmi2.c" in text and "simulate_fmu" in text
 
 
 def test_readmes_do_not_enter_the_fmu_fingerprint():

@@ -1,13 +1,14 @@
-"""The native helper that makes our pythonfmu FMUs load in non-Python hosts.
+"""The FMU's binary: our thin FMI 2.0 layer in front of pythonfmu's.
 
-:func:`add_python_shim` compiles ``cosim_pyshim.c`` with the system C compiler into
-``binaries/linux64/libcosim_pyshim.so`` of an unpacked FMU, for the Python that runs the
-build, and makes it a dependency of the FMU's binary with patchelf (``DT_NEEDED``, and
-``RUNPATH $ORIGIN`` so that it is found next to the binary). What that bakes in, and so
-what a target machine needs: the libpython of this Python (``LIBDIR/INSTSONAME``), and
-this Python's executable, whose environment (a virtual environment's ``pyvenv.cfg`` and
-site-packages) must hold numpy, scipy, scikit-fem and pythonfmu. See the C source for
-what the library does when it is loaded.
+:func:`add_layer` compiles ``cosim_fmi2.c`` with the system C compiler into
+``binaries/linux64/<identifier>.so`` and ships pythonfmu's binary beside it as
+``<identifier>_pythonfmu.so``, which the layer loads and forwards to. The layer links no
+libpython: it finds a Python at fmi2Instantiate (see the C source for the order) and
+maps what our slave records to real FMI statuses. Nothing here needs patchelf: the
+interpreter, and so the libpython, is chosen on the target machine, which no
+``DT_NEEDED`` entry fixed at build time can do.
+
+:func:`python_config` is the text of ``resources/python.txt``, the file the layer reads.
 """
 from __future__ import annotations
 
@@ -18,47 +19,60 @@ import sys
 import sysconfig
 from pathlib import Path
 
-SOURCE = Path(__file__).with_name("cosim_pyshim.c")
-LIBRARY = "libcosim_pyshim.so"
+SOURCE = Path(__file__).with_name("cosim_fmi2.c")
+#: what the FMU's code imports that the FMU does not ship (pythonfmu's run-time part is
+#: shipped in resources/ and found there)
+MODULES = ("numpy", "scipy", "skfem", "pythonfmu")
+CONFIG = "python.txt"
 
 
 class NativeBuildError(RuntimeError):
-    """The helper could not be compiled or attached; the message says what is missing."""
-
-
-def libpython() -> Path:
-    name = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
-    path = Path(sysconfig.get_config_var("LIBDIR") or "") / name
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or not path.is_file():
-        raise NativeBuildError(f"this Python ({sys.executable}) has no shared libpython "
-                               f"({path}); non-Python hosts need a Python built with "
-                               f"--enable-shared")
-    return path
+    """The layer could not be compiled; the message says what is missing."""
 
 
 def _tool(name: str) -> str:
     found = shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
     if not found:
-        raise NativeBuildError(f"{name} not found: install it (the C compiler for the "
-                               f"helper, or 'pip install patchelf')")
+        raise NativeBuildError(f"{name} not found: install a C compiler (cc) to build the "
+                               f"FMU's binary")
     return found
 
 
-def add_python_shim(binary: Path) -> Path:
-    """Compile the helper next to ``binary`` (an FMU's linux64 .so) and attach it."""
-    out = binary.with_name(LIBRARY)
-    lib = libpython()
+def add_layer(folder: Path, identifier: str, modules=MODULES) -> Path:
+    """Compile the layer as ``folder/<identifier>.so``; pythonfmu's binary must already be
+    ``folder/<identifier>_pythonfmu.so``."""
+    out = Path(folder) / f"{identifier}.so"
     cc = os.environ.get("CC") or _tool("cc")
     include = sysconfig.get_paths()["include"]
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-o", str(out), str(SOURCE),
-           f"-I{include}", f'-DCOSIM_LIBPYTHON="{lib}"', f'-DCOSIM_PYTHON="{sys.executable}"',
-           f"-L{lib.parent}", f"-Wl,-rpath,{lib.parent}", f"-l:{lib.name}", "-ldl"]
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
+           "-fvisibility=hidden", "-o", str(out), str(SOURCE), f"-I{include}",
+           f'-DCOSIM_IDENTIFIER="{identifier}"', f'-DCOSIM_MODULES="{" ".join(modules)}"',
+           "-ldl"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode:
         raise NativeBuildError(f"compiling {SOURCE.name} failed: {run.stderr.strip()}")
-    patchelf = _tool("patchelf")
-    for args in (["--add-needed", LIBRARY], ["--set-rpath", "$ORIGIN"]):
-        run = subprocess.run([patchelf, *args, str(binary)], capture_output=True, text=True)
-        if run.returncode:
-            raise NativeBuildError(f"patchelf {' '.join(args)} failed: {run.stderr.strip()}")
     return out
+
+
+def python_config(build_python: str | None = None, python: str | None = None,
+                  modules=MODULES) -> str:
+    """``resources/python.txt``: which Python the FMU runs on in a host that is not a
+    Python program, and the documented search order."""
+    minor = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    return f"""\
+# Which Python runs this FMU in a host that is not a Python program (a C program, ecos).
+# In a Python host (fmpy) the running interpreter is used, and fmi2Instantiate fails with
+# one log line if it cannot import {", ".join(modules)}.
+#
+# Elsewhere fmi2Instantiate takes the first of, in this order, that is Python {minor} (the
+# FMU's binary is compiled for it) and imports {", ".join(modules)}:
+#   1. build:  the interpreter that built the FMU;
+#   2. python: an interpreter you choose; edit the line below, or run
+#              cosim retarget FMU.fmu --python /path/to/python3
+#   3. python3, then python{minor}, in each directory of the host's PATH.
+# Each is checked in a child process before it is started. If none qualifies,
+# fmi2Instantiate returns NULL after one log line saying what each one lacks.
+# No environment variable is needed.
+build = {build_python or ""}
+python = {python or ""}
+"""

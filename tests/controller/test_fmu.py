@@ -30,7 +30,7 @@ REGIONS = output_regions()
 PLANT = PlantParameters()
 SI = PaperGains().si()
 H = DAY
-DISCARD, FATAL = 2, 4
+DISCARD, ERROR, FATAL = 2, 3, 4
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,8 @@ class Instance:
         return out
 
     def close(self):
-        self.f.terminate()
+        # fmi2FreeInstance is allowed in every state; fmi2Terminate only after
+        # initialization, which not every test reaches
         self.f.freeInstance()
 
 
@@ -291,23 +292,27 @@ def test_non_finite_input_is_discarded_with_state_untouched(fmu, bad, capfd):
     ({"gain_time_unit": 0.0}, "gain_time_unit must be positive"),
 ])
 def test_bad_parameter_is_refused_at_exit_initialization(fmu, reals, message, capfd):
-    """fmi_facade contract: the refusal is logged as fmi2Error naming the condition, the
-    instance enters the error state, and every doStep is then discarded."""
+    """fmi_facade contract: the refusal is fmi2Error with a log line naming the condition,
+    the instance enters the error state, and every doStep is then refused with the
+    reason."""
     inst = Instance(fmu, reals=reals, logging=True)
     inst.set_inputs(*inputs(0))
-    inst.f.exitInitializationMode()
+    with pytest.raises(FMICallException) as err:
+        inst.f.exitInitializationMode()
+    assert err.value.status == ERROR
     log = capfd.readouterr().out
     assert "[ERROR] invalid parameters" in log and message in log
     with pytest.raises(FMICallException) as err:
         inst.f.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
-    assert err.value.status == DISCARD
+    assert err.value.status == ERROR
     assert message in capfd.readouterr().out
     inst.close()
 
 
 def test_second_demand_row_needs_its_weights(fmu, capfd):
     inst = Instance(fmu, integers={"n_demand": 2}, logging=True)  # row 2 left at zero
-    inst.f.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        inst.f.exitInitializationMode()
     assert "W must have full row rank" in capfd.readouterr().out
     with pytest.raises(FMICallException):
         inst.f.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
@@ -318,7 +323,9 @@ def test_non_finite_initial_input_is_refused(fmu, capfd):
     inst = Instance(fmu, logging=True)
     y_u, y_R, r_u, r_R, D = inputs(0)
     inst.set_inputs(y_u, np.nan, r_u, r_R, D)
-    inst.f.exitInitializationMode()
+    with pytest.raises(FMICallException) as err:
+        inst.f.exitInitializationMode()
+    assert err.value.status == ERROR
     assert "y_R[1] = nan is not finite" in capfd.readouterr().out
     inst.set_inputs(*inputs(0))  # still in initialization mode: the master may fix it
     inst.f.exitInitializationMode()

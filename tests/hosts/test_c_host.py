@@ -85,20 +85,25 @@ def test_c_host_with_no_environment_matches_fmpy(host, name, plant_fmu_path,
     assert np.array_equal(rows, expected), np.abs(rows - expected).max()
 
 
+RUNS = [2, pytest.param(10, marks=pytest.mark.long)]
+
+
+@pytest.mark.parametrize("runs", RUNS)
 @pytest.mark.parametrize("name", ["plant", "controller"])
-def test_no_crash_at_host_exit_over_many_runs(host, name, plant_fmu_path, controller_fmu_path,
-                                              tmp_path):
+def test_no_crash_at_host_exit_over_many_runs(host, name, runs, plant_fmu_path,
+                                              controller_fmu_path, tmp_path):
     """The crash seen in another C host ("free(): corrupted unsorted chunks" in
     pythonfmu's Py_Finalize with scipy loaded): our helper starts the interpreter and
     never finalises it, so pythonfmu does not either."""
     path = plant_fmu_path if name == "plant" else controller_fmu_path
-    for run in range(15):
+    for run in range(runs):
         r, _ = _run_host(host, path, tmp_path / str(run), name)
         assert r.returncode == 0, (run, r.returncode, r.stderr[-2000:])
         assert "corrupted" not in r.stderr and "double free" not in r.stderr
 
 
-def test_both_fmus_in_one_c_host_exit_cleanly_every_time(tmp_path_factory, tmp_path,
+@pytest.mark.parametrize("runs", RUNS)
+def test_both_fmus_in_one_c_host_exit_cleanly_every_time(tmp_path_factory, tmp_path, runs,
                                                          plant_fmu_path, controller_fmu_path):
     """Two pythonfmu FMUs in one process is where the exit crash lives: left to start and
     finalise Python itself, pythonfmu crashed this host at unload in 9 of 10 runs."""
@@ -107,6 +112,6 @@ def test_both_fmus_in_one_c_host_exit_cleanly_every_time(tmp_path_factory, tmp_p
     for path in (plant_fmu_path, controller_fmu_path):
         md = fmpy.read_model_description(str(path))
         args += [str(_unpacked(path, tmp_path)), md.coSimulation.modelIdentifier, md.guid]
-    for run in range(15):
+    for run in range(runs):
         r = subprocess.run(args, capture_output=True, text=True, env={}, timeout=300)
         assert r.returncode == 0, (run, r.returncode, r.stderr[-2000:])

@@ -51,7 +51,8 @@ def _csv_config(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["scenario-1", "scenario-2"])
+@pytest.mark.parametrize("name", ["scenario-1", pytest.param("scenario-2",
+                                                            marks=pytest.mark.long)])
 def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_path):
     s = load_scenario(name).with_options(duration=90 * 86400.0, ordering="jacobi")
     ssp = tmp_path / f"{name}.ssp"
@@ -61,8 +62,10 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
                           repr(exp["stop"]), "--stepSize", repr(exp["step"]),
                           "--parameterSet", PARAMETER_SET, "--csvConfig",
                           str(_csv_config(tmp_path / "csv.xml")), "-l", "warn"],
-                         cwd=tmp_path, env={"PATH": os.defpath}, capture_output=True,
-                         text=True, timeout=600)
+                         # one BLAS thread, as in simulate(): a threaded matvec sums in
+                         # another order, and differs from ours by ~1e-13 relative
+                         cwd=tmp_path, env={"PATH": os.defpath, "OPENBLAS_NUM_THREADS": "1"},
+                         capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     rows = list(csv.reader(open(tmp_path / f"{name}.csv"), skipinitialspace=True))
     col = {h: i for i, h in enumerate(rows[0])}
@@ -75,7 +78,10 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
         for v in variables:
             a = theirs[:, col[f"{instance}::{v}[REAL]"]]
             b = ours[:, names.index(f"{instance}.{v}")]
-            assert np.max(np.abs(a - b)) <= 5.01e-7, (instance, v, np.max(np.abs(a - b)))
+            # ecos's CSV has 6 decimals; beyond them, a few ulps of reassociation (the
+            # dense plant map's matvec in ecos's process)
+            tol = 5.01e-7 + 1e-13 * np.abs(b)
+            assert np.all(np.abs(a - b) <= tol), (instance, v, np.max(np.abs(a - b)))
 
 
 def test_fmpy_reads_the_ssp(fmu_dir, tmp_path):

@@ -40,7 +40,7 @@ def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path
     assert not (tmp_path / "ck" / "checkpoint.bin").exists()  # removed when complete
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.long)])
 def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, seed):
     # --no-cache: a cached spin-up would let the run end before the kill lands
     args = ["run", "scenario-1", "--stop", "20y", "--checkpoint-every", "2y", "--no-plots",

@@ -47,12 +47,14 @@ def test_restored_spin_up_state_is_the_plant_state_at_t0(short_scenario, fmu_dir
                                                          plant_fmu_path):
     """The plant restored from the serialised spin-up state reports, at t0, exactly the
     outputs of the pure model stepped through the same spin-up."""
+    from threadpoolctl import threadpool_limits
+
     from cosim import closed_loop
     from cosim.spinup import spin_up_pure
     summary, names, _, rows = _run(short_scenario, fmu_dir, tmp_path / "fmu", "fmu")
-    pure = spin_up_pure(closed_loop.prepare(short_scenario), baseline=False)
-    first = [rows[0, names.index(f"plant.{n}")] for n in
-             ["y_u[1]", "y_u[2]", "y_u[3]", "y_u[4]", "y_u[5]", "y_R[1]", "u_mean", "R_mean",
-              "events"]]
-    assert first == [pure.outputs_t0[n] for n in pure.outputs_t0]
+    # simulate() runs on one BLAS thread; a threaded matvec sums in another order
+    with threadpool_limits(limits=1, user_api="blas"):
+        pure = spin_up_pure(closed_loop.prepare(short_scenario), baseline=False)
+    first = [rows[0, names.index(f"plant.{n}")] for n in pure.outputs_t0]
+    assert first == list(pure.outputs_t0.values())
     assert summary["steps"] == 365

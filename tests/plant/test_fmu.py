@@ -143,11 +143,13 @@ def test_non_finite_input_is_discarded_and_state_kept(plant_fmu_path, bad):
 
 
 @pytest.mark.parametrize("step", [0.0, -DAY, np.nan, np.inf])
-def test_bad_step_size_is_discarded(plant_fmu_path, step):
+def test_bad_step_size_is_refused(plant_fmu_path, step):
+    """Not a step at all, so not one to retry shorter: fmi2Error, and the call changes
+    nothing (the next correct step goes on from t = 0)."""
     with started(plant_fmu_path, "step") as fmu:
         with pytest.raises(FmuCallError, match="step size") as err:
             fmu.step(0.0, step)
-        assert err.value.status == "Discard"
+        assert err.value.status == "Error"
         fmu.step(0.0, DAY)  # still usable
 
 

@@ -19,9 +19,9 @@ from reservoir.production import (
 #: How closely the calibration pins the width of d(x). ``plant_fmu/calibration.py`` bisects
 #: the width over [1, 10] km until the bracket is narrower than tol_km = 0.01 km: ten
 #: halvings leave a bracket of 9 km / 2**10 = 0.0088 km, whose midpoint is within 0.0044 km
-#: of the root; the geometry file then holds that midpoint rounded to 0.01 km (3.57), at
+#: of the root; the geometry file then holds that midpoint rounded to 0.01 km (4.71), at
 #: most 0.005 km further. The calibration ran ``run_history(ReservoirModel())``: level 0,
-#: H = max_step = 1 d.
+#: H = max_step = 1 d, the seismicity clock started at R = R* in December 1991.
 CALIBRATION_STEP = 86400.0
 WIDTH_TOLERANCE_KM = 9.0 / 2**10 / 2 + 0.005
 
@@ -86,7 +86,7 @@ def test_time_step_error_is_negligible_against_the_calibration_tolerance(step_la
 
 
 def test_average_pressure_declines_as_in_the_paper(history):
-    u_mean = history.outputs[:, -3]
+    u_mean = history.outputs[:, ReservoirModel().m_u + 1]
     assert u_mean[0] == pytest.approx(35e6)
     assert u_mean[-1] < 10e6
     assert np.all(np.diff(u_mean) <= 1e-6)  # extraction only: never rises
@@ -99,7 +99,8 @@ def test_pressure_drop_equals_produced_volume(history):
     area = ReservoirModel().disc.area
     production = load_production()
     volume = RESERVOIR_M3_PER_SURFACE_M3 * production.cumulative_surface_volume(history.t[-1])
-    drop = history.outputs[0, -3] - history.outputs[-1, -3]
+    i = ReservoirModel().m_u + 1  # u_mean
+    drop = history.outputs[0, i] - history.outputs[-1, i]
     assert drop == pytest.approx(volume / (p.compressibility * p.thickness * area), rel=1e-10)
 
 

@@ -10,7 +10,6 @@ import zipfile
 import pytest
 
 from fmi_facade.build import GEOMETRY_ENTRY
-from reservoir.geometry import DEFAULT_GEOMETRY
 
 BASE = """
 name = "mine"
@@ -41,8 +40,6 @@ def _one_line(r, *fragments):
     ('transient = 2', {}, ["mine.toml", 'transient: expected a duration string such as "2y"']),
     ('geometry = "geo.toml"', {"geo.toml": "outline = [[0, 0], [1, 0]]\n"},
      ["geo.toml: outline: needs at least 3 vertices"]),
-    ('geometry = "geo.toml"', {"geo.toml": DEFAULT_GEOMETRY.read_text() + "\n# edited\n"},
-     ["mine.toml: geometry:", "is not the geometry this installation"]),
     ('geometry = "nowhere.toml"', {}, ["mine.toml: geometry: no such file 'nowhere.toml'"]),
     ('production = "prod.csv"', {"prod.csv": "year,bcm\n1963,1.0\n1964,lots\n"},
      ["prod.csv: data row 3: expected 'year,bcm_per_year'"]),

@@ -188,13 +188,15 @@ def test_any_step_size_is_taken_or_refused(running, step):
     try:
         inst.step(t, step)
     except FmuCallError as exc:
-        assert exc.status == "Discard" and "the state is unchanged" in str(exc)
+        # an invalid argument is fmi2Error; a step that may be retried shorter is Discard
+        assert "the state is unchanged" in str(exc) and not exc.from_log, exc
         if not (math.isfinite(step) and step > 0):
-            assert "communication step size" in str(exc), exc
+            assert exc.status == "Error" and "communication step size" in str(exc), exc
         elif inst.name == "plant":
+            assert exc.status == "Discard", exc
             assert step > cap * (1 - 1e-9) and "max_step" in str(exc), exc
         else:
-            assert "would not be finite" in str(exc), exc
+            assert exc.status == "Discard" and "would not be finite" in str(exc), exc
     else:
         assert math.isfinite(step) and step > 0 and step <= cap * (1 + 1e-9)
         assert np.all(np.isfinite(inst.group(_names(inst, "output")).get()))
@@ -221,11 +223,11 @@ def _initialised(inst, name, value):
     inst.exit_initialization()
 
 
-#: Known bugs, each pinned by a strict xfail below: a huge finite value of these
-#: parameters ends in an "internal error" (a Python OverflowError or a singular
-#: factorisation caught by the facade) instead of a refusal naming the parameter. The
+#: Known gap: a diffusivity beyond about 1e100 m²/s makes M + dt c K singular to working
+#: precision, which the sparse path (meshes above DENSE_MAX_NODES) reports at doStep as
+#: "internal error: Factor is exactly singular" instead of naming the parameter. The
 #: fuzzing stays out of that band so that it reports anything new.
-OVERFLOWING = {"density_width_scale", "gain_time_unit", "diffusivity"}
+OVERFLOWING = {"diffusivity"}
 
 
 def _known_gap(name: str, value) -> bool:
@@ -254,8 +256,10 @@ def test_any_parameter_value_is_accepted_or_refused_by_name(fmu, plant_fmu_path,
             # a joint condition instead (eq:constants, B0 W̄ of full rank), named as such
             if _forbidden(declared, value):
                 assert _names_the_variable(str(exc), name), exc
-            with pytest.raises(FmuCallError, match="invalid parameters"):
+            assert exc.status == "Error" and not exc.from_log, exc
+            with pytest.raises(FmuCallError, match="invalid parameters") as step:
                 inst.step(0.0, 86400.0)  # refused with the reason, no crash
+            assert step.value.status == "Error", step.value
             return
         try:
             inst.step(0.0, 86400.0)
@@ -361,7 +365,6 @@ def test_forbidden_parameter_values_are_refused_naming_the_variable(
             inst.step(0.0, DAY)
 
 
-@pytest.mark.xfail(strict=True, reason="Q_max is validated only when rate_limit = 1")
 @pytest.mark.parametrize("value", [math.nan, -1.0])
 def test_unused_q_max_is_still_validated(controller_fmu_path, value):
     with FmuInstance(controller_fmu_path, "controller") as inst, \
@@ -369,12 +372,11 @@ def test_unused_q_max_is_still_validated(controller_fmu_path, value):
         _initialised(inst, "Q_max", value)
 
 
-@pytest.mark.xfail(strict=True, reason="a huge finite value overflows inside the model "
-                   "build or its factorisation: 'internal error', not a refusal by name")
 @pytest.mark.parametrize("fmu, name, value", [
-    ("plant", "density_width_scale", 1e300),  # OverflowError: width**2
-    ("controller", "gain_time_unit", 1e300),  # OverflowError: T**2
-    ("plant", "diffusivity", 1e135),  # doStep: "Factor is exactly singular"
+    ("plant", "density_width_scale", 1e300),  # once an OverflowError in width**2
+    ("controller", "gain_time_unit", 1e300),  # once an OverflowError in T**2
+    ("plant", "diffusivity", 1e135),  # the dense level-0 map; see OVERFLOWING
+    ("controller", "W[2,1]", math.nan),  # a row n_demand leaves unused
 ])
 def test_huge_parameters_are_refused_by_name_or_stepped(fmu, name, value, plant_fmu_path,
                                                         controller_fmu_path):

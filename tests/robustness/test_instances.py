@@ -44,6 +44,7 @@ CYCLE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("fmu", ["plant", "controller"])
 def test_instantiate_and_free_100_times_in_one_process(fmu, plant_fmu_path,
                                                        controller_fmu_path):
@@ -138,8 +139,10 @@ def test_foreign_truncated_and_pickled_blobs_are_refused_and_never_run(
             "bad magic ": (plant, b""),
         }
         for message, (inst, blob) in cases.items():
-            with pytest.raises(FmuCallError, match=message.strip()):
+            with pytest.raises(FmuCallError, match=message.strip()) as refused:
                 inst.set_state_bytes(blob)
+            assert refused.value.status == "Error" and not refused.value.from_log
+            assert "fmi2DeSerializeFMUstate" in str(refused.value), refused.value
         assert not marker.exists()
         plant.step(0.0, 86400.0)  # both still work
         controller.step(0.0, 86400.0)

@@ -1,9 +1,10 @@
 """Every FMI 2.0 co-simulation call in every state, through fmpy, for both FMUs.
 
-Allowed calls succeed; a call the standard forbids in that state is refused: the FMU logs
-an error naming the call and the state (pythonfmu 0.7 returns fmi2OK or fmi2Discard for
-it, see fmi_facade.slave; cosim.fmu_instance turns it into an FmuCallError), and the
-instance keeps working: after each case it is reset and runs a valid step.
+Allowed calls succeed; a call the standard forbids in that state is refused: it returns
+fmi2Error (never fmi2OK with a logged error, nor fmi2Discard: the FMU's C layer maps the
+slave's refusal to the status, see fmi_facade.slave), the FMU logs an error naming the
+call and the state, and the instance keeps working: after each case it is reset and runs
+a valid step.
 """
 from __future__ import annotations
 
@@ -132,9 +133,8 @@ def test_call_in_state(paths, fresh, fmu, state, call):
         else:
             with pytest.raises(FmuCallError) as err:
                 _do(inst, call, output, input_, parameter)
-            # refused by the FMU, as fmi_facade.slave documents: a doStep returns
-            # fmi2Discard, any other call fmi2OK with an error logged (reported as Error)
-            assert err.value.status == ("Discard" if call == "do_step" else "Error")
+            # refused by the FMU with the status the call returned, fmi2Error
+            assert err.value.status == "Error" and not err.value.from_log, err.value
             logged = " ".join(inst.messages[before:])
             assert FMI_FUNCTION[call] in logged and _names_state(logged, state), logged
             if call.startswith("set_"):  # which variable, and why it cannot be set now

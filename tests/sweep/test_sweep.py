@@ -54,6 +54,7 @@ def test_failed_samples_are_reported_not_lost(quick, fmu_dir, tmp_path):
     assert sweep(broken, 2, 0, tmp_path, fmu_dir, workers=2)["computed"] == 0
 
 
+@pytest.mark.long
 def test_resume_computes_only_missing_samples(quick, fmu_dir, tmp_path):
     assert sweep(quick, 2, 3, tmp_path, fmu_dir, workers=2)["computed"] == 2
     first = (tmp_path / SAMPLES).read_text()
@@ -92,6 +93,7 @@ def _accepts_connections(port: int) -> bool:
         return False
 
 
+@pytest.mark.long
 def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, tmp_path):
     """--scheduler: a scheduler and a worker started as a user would, with the dask CLI."""
     import socket

@@ -1,0 +1,151 @@
+"""Ctrl-C and SIGTERM for the command line: one line, exit 130 or 143, every FMU instance
+terminated and freed, no partial file left, and never an exception inside an FMI call.
+
+Python delivers a signal to the main thread between two bytecodes, wherever they are. In
+our FMUs that may be the slave's own Python code, which pythonfmu is running inside an
+FMI call: an exception there goes through pythonfmu's C++ exception path, which releases
+objects it still uses (seen: "Fatal py exception ... KeyboardInterrupt()", then segfaults
+in fmi2Terminate during clean-up). So the handler looks at the Python stack it
+interrupts: if any frame belongs to an FMU's code (the FMU packages, pythonfmu) or to
+:mod:`cosim.fmu_instance` (so an instance is never half created or half freed), it only
+notes the signal and checks again every 20 ms (``ITIMER_REAL``), until the stack has left
+those frames; then it raises :class:`Interrupted` (a ``KeyboardInterrupt``), which the
+``with`` blocks that own the instances unwind in order. Later signals are noted and
+ignored, so the clean-up itself is never cut short.
+
+Every file opened for writing whose name contains ``.partial`` is noted (an audit hook on
+``open``); :meth:`Guard.remove_partials` deletes those still there, except the ones the
+caller keeps (an explicit checkpoint's ``results.csv.partial``).
+
+The handlers are installed by ``cosim.cli.main``, the entry point, as its first step.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+#: a frame from a file under one of these folders is inside an FMI call (the FMU's own
+#: code, from the FMU's resources or from the installed packages) or inside our own
+#: instance bookkeeping
+_FMU_PACKAGES = {"fmi_facade", "plant_fmu", "controller_fmu", "signals_fmu", "pythonfmu"}
+_OWN_FILES = {"fmu_instance.py", "compat.py"}
+RECHECK_S = 0.02
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM, raised outside every FMI call; ``signum`` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES.get(self.signum, 128 + self.signum)
+
+
+def _unsafe(frame) -> bool:
+    """Whether the stack at ``frame`` is inside an FMU's code or our instance handling."""
+    while frame is not None:
+        path = frame.f_code.co_filename
+        parts = Path(path).parts
+        if _FMU_PACKAGES.intersection(parts[-3:-1]) or (
+                len(parts) >= 2 and parts[-2] == "cosim" and parts[-1] in _OWN_FILES):
+            return True
+        if path.startswith("<frozen importlib"):
+            return True  # an import, maybe of the FMU's script at fmi2Instantiate
+        frame = frame.f_back
+    return False
+
+
+class Guard:
+    """The installed handlers; :func:`install` makes the one guard of the process."""
+
+    def __init__(self):
+        self.pending: int | None = None
+        self.raised = False
+        self.active = False
+        self.partials: set[str] = set()
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> "Guard":
+        self.pending, self.raised, self.active = None, False, True
+        self.partials.clear()
+        if threading.current_thread() is threading.main_thread():
+            for signum, handler in ((signal.SIGINT, self._handler),
+                                    (signal.SIGTERM, self._handler),
+                                    (signal.SIGALRM, self._recheck)):
+                self._previous[signum] = signal.signal(signum, handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Put the previous handlers back (main() may run inside another program)."""
+        self.active = False
+        if self._previous:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            for signum, handler in self._previous.items():
+                # after an interruption the process only reports and exits: a second
+                # Ctrl-C must not cut that short
+                interrupted = self.raised and signum != signal.SIGALRM
+                signal.signal(signum, signal.SIG_IGN if interrupted else handler)
+            self._previous.clear()
+
+    def _handler(self, signum, frame):
+        if self.raised:
+            return  # already unwinding: let the clean-up finish
+        if self.pending is None:
+            self.pending = signum
+        self._deliver(frame)
+
+    def _recheck(self, signum, frame):
+        if self.pending is not None and not self.raised:
+            self._deliver(frame)
+
+    def _deliver(self, frame):
+        if _unsafe(frame):
+            signal.setitimer(signal.ITIMER_REAL, RECHECK_S)
+            return
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        self.raised = True
+        raise Interrupted(self.pending)
+
+    def _audit(self, event, args):
+        if self.active and event == "open" and args and isinstance(args[0], (str, bytes, os.PathLike)):
+            mode = args[1] if len(args) > 1 else None
+            flags = args[2] if len(args) > 2 else 0
+            writes = (isinstance(mode, str) and any(c in mode for c in "wax+")) or (
+                isinstance(flags, int) and flags & (os.O_WRONLY | os.O_RDWR))
+            name = os.fsdecode(args[0])
+            if writes and ".partial" in os.path.basename(name):
+                self.partials.add(os.path.abspath(name))
+
+    def remove_partials(self, keep_names=()) -> list[str]:
+        """Delete the partial files this process wrote and left, but those named (base
+        name) in ``keep_names``."""
+        removed = []
+        for name in sorted(p for p in self.partials if os.path.basename(p) not in keep_names):
+            try:
+                os.unlink(name)
+                removed.append(name)
+            except FileNotFoundError:
+                pass
+            except OSError:
+                pass  # not ours to fight over; the line on stderr still says interrupted
+        return removed
+
+
+_GUARD: Guard | None = None
+
+
+def install() -> Guard:
+    """The guard of the process, to use as ``with install() as guard:``: inside, SIGINT and
+    SIGTERM are handled as described above (in the main thread)."""
+    global _GUARD
+    if _GUARD is None:
+        _GUARD = Guard()
+        sys.addaudithook(lambda event, args: _GUARD._audit(event, args))
+    return _GUARD

@@ -1,0 +1,40 @@
+"""The outcome of each FMI call, shared with the FMU's C layer (fmi_facade/native).
+
+The layer owns one :class:`Outcome` per instance and offers its address to the slave's
+``__init__`` in ``sys._cosim_fmi2_outcome[thread id]``. The slave writes the worst status
+and the first reason of each call into it, and its phase; the layer returns that status
+to the host and logs the reason, so a refusal is fmi2Error (or fmi2Discard) whatever
+pythonfmu returns. Without the layer (a slave created directly in Python), there is no
+outcome and the reason goes to pythonfmu's log as before.
+
+The struct is ``struct cosim_outcome`` in ``cosim_fmi2.c``; change both together.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+import threading
+
+MESSAGE_SIZE = 2048
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+
+
+class Outcome(ctypes.Structure):
+    _fields_ = [("status", ctypes.c_int32), ("phase", ctypes.c_int32),
+                ("terminated", ctypes.c_int32), ("reserved", ctypes.c_int32),
+                ("message", ctypes.c_char * MESSAGE_SIZE)]
+
+
+def claim() -> Outcome | None:
+    """The outcome the layer offers to the instance being created on this thread."""
+    table = getattr(sys, "_cosim_fmi2_outcome", None)
+    address = table.pop(threading.get_ident(), None) if table else None
+    return Outcome.from_address(address) if address else None
+
+
+def record(outcome: Outcome, status: int, message: str) -> None:
+    """Keep the worst status and the first reason of the current call."""
+    if not outcome.message:
+        outcome.message = message.encode("utf-8", "replace")[: MESSAGE_SIZE - 1]
+    if status > outcome.status:
+        outcome.status = status

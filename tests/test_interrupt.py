@@ -1,0 +1,121 @@
+"""Ctrl-C (and SIGTERM) at any moment of ``cosim run``: spin-up, the loop, writing,
+plotting. Each run gets the signal at a seeded moment after its handler is installed
+(``cosim.cli.main`` installs it first; the test waits until /proc says SIGTERM is caught,
+since before that the interpreter is still starting and the signal is Python's own). It
+must end with exit 130 (143 for SIGTERM) and one line saying so, no traceback or crash
+message, and leave no partial file and no half-written file, in the output folder or the
+spin-up cache.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+SEED = 13
+
+
+def _cosim() -> list[str]:
+    exe = Path(sys.executable).with_name("cosim")
+    return [str(exe)] if exe.is_file() else [shutil.which("cosim") or "cosim"]
+
+
+def _handler_installed(pid: int) -> bool:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except OSError:
+        return False
+    return False
+
+
+def _interrupt(command: list[str], delay: float, signum: int, env) -> tuple[int, str, bool]:
+    """(exit code, stderr, whether the signal was sent before the run ended)."""
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    deadline = time.monotonic() + 60
+    while not _handler_installed(proc.pid) and proc.poll() is None:
+        assert time.monotonic() < deadline, "cosim never installed its handler"
+        time.sleep(0.002)
+    while delay > 0 and proc.poll() is None:
+        step = min(delay, 0.01)
+        time.sleep(step)
+        delay -= step
+    sent = proc.poll() is None
+    if sent:
+        proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err, sent
+
+
+def _complete(path: Path) -> bool:
+    data = path.read_bytes()
+    if path.suffix == ".png":
+        return data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
+    if path.suffix == ".json":
+        json.loads(data)
+        return True
+    if path.suffix == ".csv":
+        return data.endswith(b"\n") and len(data.splitlines()) > 2
+    return True
+
+
+@pytest.mark.parametrize("runs, terms", [
+    pytest.param(30, 4, marks=pytest.mark.long, id="30-moments"),  # about 35 s on 2 cores
+    pytest.param(2, 1, id="3-moments"),
+])
+def test_sigint_at_any_moment_exits_130_and_leaves_no_partial_file(
+        runs, terms, fmu_dir, plant_fmu_path, controller_fmu_path, tmp_path):
+    env = dict(os.environ)
+
+    def command(k):
+        return [*_cosim(), "run", "--stop", "2y", "--fmus", str(fmu_dir), "--out",
+                str(tmp_path / f"run{k}"), "--no-build"] + (["--no-cache"] if k % 2 else [])
+
+    # the moments are drawn over the length of a whole run (about 3 s here: spin-up, two
+    # years, writing, four plots), timed from its handler's installation
+    start = time.monotonic()
+    code, err, _ = _interrupt(command(1), 1e9, signal.SIGINT, env)
+    assert code == 0, err[-3000:]
+    length = time.monotonic() - start
+    rng = random.Random(SEED + runs)
+    cases = [(k, rng.uniform(0.0, length), signal.SIGINT if k < runs else signal.SIGTERM)
+             for k in range(runs + terms)]
+
+    def one(case):
+        k, delay, signum = case
+        return case, tmp_path / f"run{k}", _interrupt(command(k), delay, signum, env)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(one, cases))
+    interrupted = 0
+    for (k, delay, signum), out, (code, err, sent) in results:
+        where = f"run {k}, {signal.Signals(signum).name} after {delay:.3f} s"
+        assert "Traceback" not in err and "Fatal" not in err and "Segmentation" not in err, \
+            (where, err[-3000:])
+        if code == 0:  # the run had finished when the signal came
+            assert "interrupted" not in err, (where, err)
+        else:
+            assert sent and code == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], \
+                (where, code, err[-3000:])
+            lines = [line for line in err.splitlines() if "interrupted" in line]
+            assert lines == [f"cosim: interrupted ({signal.Signals(signum).name})"], \
+                (where, err[-3000:])
+            interrupted += 1
+        files = list(out.rglob("*")) if out.exists() else []
+        assert not [f for f in files if ".partial" in f.name], (where, files)
+        for f in files:
+            assert f.is_dir() or _complete(f), (where, f)
+    cache = Path(os.environ["XDG_CACHE_HOME"])
+    assert not [f for f in cache.rglob("*") if ".partial" in f.name]
+    assert interrupted >= len(cases) // 2, interrupted  # most runs were cut, not finished
