@@ -86,9 +86,11 @@ def step_costs(fmus: Path, repeat: int) -> None:
     from cosim.simulation import simulate
     from plant_fmu.model import ReservoirModel
     from reservoir.parameters import PlantParameters
+    from threadpoolctl import threadpool_limits
     model = ReservoirModel(PlantParameters())
     Q = np.full(model.n_wells, -3.0)
-    plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
+    with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs it
+        plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
     setup = closed_loop.prepare(load_scenario("scenario-1"))
     rng = np.random.default_rng(0)
     sigmas = rng.normal(0, 1e5, (64, setup.W.shape[1] and 6))
@@ -100,9 +102,9 @@ def step_costs(fmus: Path, repeat: int) -> None:
         k = iter(range(10**9))
         return median(lambda: per_call(lambda: c.step(DAY, sigmas[next(k) % 64], D), 3000),
                       repeat)
-    free = law_cost(setup.controller_params)
-    limited_params = dict(setup.controller_params, rate_limit=1, Q_max=1.0)
-    limited = law_cost(limited_params)
+    with threadpool_limits(limits=1, user_api="blas"):
+        free = law_cost(setup.controller_params)
+        limited = law_cost(dict(setup.controller_params, rate_limit=1, Q_max=1.0))
     s = replace(load_scenario("scenario-1").with_options(duration=2 * 365.25 * DAY),
                 spin_up=False)
     loop = {e: median(lambda e=e: simulate(s, engine=e, fmus=fmus, record=False)
