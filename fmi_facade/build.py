@@ -117,9 +117,9 @@ PYTHON_CONFIG_ENTRY = "resources/python.txt"
 
 def imported_files(entry_modules: list[str], packages: list[Path]) -> set[str]:
     """The files (``pkg/mod.py``, relative to the packages' parent) that ``entry_modules``
-    import, directly or not, within ``packages``, with their packages' ``__init__.py``:
-    what an FMU must ship. Imports are read with ``ast`` wherever they are (module level,
-    functions)."""
+    import, directly or not, within ``packages``, with their packages' ``__init__.py``.
+    An FMU ships every package one of these files is in, whole (see :func:`_keep`).
+    Imports are read with ``ast`` wherever they are (module level, functions)."""
     roots = {Path(p).name: Path(p) for p in packages}
 
     def file_of(module: str) -> Path | None:
@@ -168,7 +168,10 @@ def _keep(name: str, code: set[str]) -> bool:
     if top == "pythonfmu":
         return rel.split("/")[-1] in PYTHONFMU_RUNTIME
     if rel.endswith(".py") and "/" in rel:
-        return rel in code
+        # whole packages, not single modules: FMUs in one process share one interpreter,
+        # so the first FMU's copy of a shared package (reservoir, fmi_facade) is the one
+        # every later FMU imports from, and it must hold all of it
+        return top in {c.split("/")[0] for c in code}
     if rel.endswith(".c"):
         return False
     if "/" in rel:  # data files (geometry, production) of the packages that are imported

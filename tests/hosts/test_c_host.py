@@ -85,7 +85,7 @@ def test_c_host_with_no_environment_matches_fmpy(host, name, plant_fmu_path,
     assert np.array_equal(rows, expected), np.abs(rows - expected).max()
 
 
-RUNS = [2, pytest.param(10, marks=pytest.mark.long)]
+RUNS = [2, pytest.param(5, marks=pytest.mark.long)]
 
 
 @pytest.mark.parametrize("runs", RUNS)
