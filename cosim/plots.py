@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reservoir.production import OBSERVED_EVENTS, WINDOW
 from reservoir.regions import output_regions
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
@@ -198,13 +199,23 @@ def _history(out_dir, data, year, name) -> Path:
     for i, col in enumerate(data.matching("plant.y_u")):
         ax_d.plot(year, (data[col] - mean) / 1e3, lw=0.8, label=regions.names[i])
     ax_d.set_ylabel("region - mean [kPa]")
-    ax_d.legend(ncol=5, fontsize=8)
+    ax_d.legend(ncol=5, fontsize=7, loc="upper right")
     ax_r.plot(year, data["plant.R_mean"] * SECONDS_PER_YEAR, label="reservoir mean")
     ax_r.plot(year, data["plant.y_R[1]"] * SECONDS_PER_YEAR,
               label=f"region {regions.names[-1]}")
     ax_r.set_ylabel("seismicity rate [events/yr]")
     ax_r.legend()
-    ax_n.plot(year, data["plant.events"])
+    # the catalogue (and the seismicity clock, R = R*) starts in December 1991: count
+    # from there, against the observed total, as the paper's fig:validation does
+    t = data["time"]
+    start = int(np.searchsorted(t, WINDOW[0]))
+    if start < len(t):
+        ax_n.plot(year[start:], data["plant.events"][start:] - data["plant.events"][start],
+                  label="model, since Dec 1991")
+        ax_n.axhline(OBSERVED_EVENTS, color="k", ls="--",
+                     label=f"observed Dec 1991 - Jan 2023 ({OBSERVED_EVENTS})")
+        ax_n.legend(fontsize=8)
     ax_n.set_ylabel("cumulative events")
     ax_n.set_xlabel("year")
+    ax_n.set_xlim(year[0], year[-1])
     return _save(fig, out_dir / "history.png")

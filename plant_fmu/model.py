@@ -86,9 +86,12 @@ class ReservoirModel:
         # (A_i / A) w_i: one product per sub-step gives every region's share of R_mean
         self._share_of_R = self.disc.region_weights * (self.disc.region_area
                                                        / self.disc.area)[:, None]
+        # [mean; shares]: R_mean and every region's share in one product per sub-step
+        self._event_weights = np.vstack([self.disc.mean_weights, self._share_of_R])
         if not self.diffusion.dense:  # no dense product that grows with the mesh
             self._of_uR = sp.csr_matrix(self._of_uR)
             self._share_of_R = sp.csr_matrix(self._share_of_R)
+            self._event_weights = sp.csr_matrix(self._event_weights)
         self.m_u = geometry.n_pressure_regions
         self.state = self.initial_state()
 
@@ -134,24 +137,22 @@ class ReservoirModel:
         n, dt = self.substeps(H)
         stepper = self.diffusion.stepper(dt)
         forcing = stepper.forcing(Q, dt)
-        u, R, events = state.u, state.R, state.events
-        share = self._share_of_R
-        by_region = np.zeros(share.shape[0]) if state.events_region is None \
-            else state.events_region.copy()
-        mean_w = self.disc.mean_weights
-        R_mean = float(mean_w @ R)
-        R_share = share @ R
+        u, R = state.u, state.R
+        weights = self._event_weights
+        # [events, events of each region], integrated with the trapezoidal rule
+        counted = np.empty(weights.shape[0])
+        counted[0] = state.events
+        counted[1:] = 0.0 if state.events_region is None else state.events_region
+        rates = weights @ R
         # g = alpha dt = gamma2 R* dt - gamma1 (u_new - u): the rate u_t times dt, exactly
-        drive_dt, gamma2_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt
+        drive_dt, gamma2_dt, half_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt, 0.5 * dt
         for _ in range(n):
             u_new = stepper.step(u, forcing)
             R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt)
-            R_mean_new = float(mean_w @ R)
-            R_share_new = share @ R
-            events += 0.5 * dt * (R_mean + R_mean_new)
-            by_region += 0.5 * dt * (R_share + R_share_new)
-            u, R_mean, R_share = u_new, R_mean_new, R_share_new
-        new = PlantState(u=u, R=R, events=events, events_region=by_region)
+            rates_new = weights @ R
+            counted += half_dt * (rates + rates_new)
+            u, rates = u_new, rates_new
+        new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:])
         return new, self._outputs_of(new)
 
     def step(self, Q: np.ndarray, H: float) -> bool:

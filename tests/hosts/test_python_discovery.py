@@ -129,3 +129,24 @@ def test_retarget_points_a_moved_fmu_at_another_python(moved, tmp_path):
     run = _host(host, _unpack(copy, tmp_path / "fmu"), md, {})  # no PATH at all
     assert run.returncode == 0, run.stderr[-3000:]
     assert len(run.stdout.splitlines()) == STEPS + 1
+
+
+def test_fmpy_without_a_package_fails_at_instantiate_naming_it(plant_fmu_path, tmp_path):
+    """A Python host whose environment cannot import scipy: fmi2Instantiate returns NULL
+    after one log line naming scipy, with debug logging off (fmpy alone would only say
+    "Failed to instantiate model")."""
+    python = _venv(tmp_path / "env", True)
+    site = Path(sysconfig.get_paths(vars={"base": str(tmp_path / "env")})["purelib"])
+    blocked = site / "blocked"
+    blocked.mkdir()
+    (blocked / "scipy.py").write_text(
+        'raise ImportError("No module named scipy (blocked for the test)", name="scipy")\n')
+    (site / "_block.pth").write_text(f"import sys; sys.path.insert(0, {str(blocked)!r})\n")
+    r = subprocess.run([str(python), "-c", "import sys, fmpy; fmpy.simulate_fmu(sys.argv[1], "
+                        "stop_time=86400.0, output_interval=86400.0)", str(plant_fmu_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "Failed to instantiate model" in r.stderr
+    lines = [line for line in (r.stdout + r.stderr).splitlines() if line.startswith("[")]
+    assert len(lines) == 1, lines
+    assert "cannot import scipy" in lines[0] and "install" in lines[0], lines[0]
+    assert "Segmentation" not in r.stderr and "corrupted" not in r.stderr
