@@ -380,6 +380,12 @@ static int start_python(Layer *L, const char *python, const char *lib)
     }
     if (p_Py_IsInitialized())
         return 0; /* another FMU of ours started it in the meantime */
+    /* One BLAS thread unless the host asked otherwise: our products are small, a second
+     * thread only costs wake-ups, and the idle OpenBLAS pool of an interpreter that is never
+     * finalised raced the host's exit (rare "corrupted double-linked list" aborts after a
+     * complete run). Read by OpenBLAS when numpy first loads it. */
+    setenv("OPENBLAS_NUM_THREADS", "1", 0);
+    setenv("OMP_NUM_THREADS", "1", 0);
     PyConfig config;
     p_PyConfig_InitPythonConfig(&config);
     config.install_signal_handlers = 0; /* the host's Ctrl-C stays the host's */

@@ -59,7 +59,10 @@ def _run_host(host, fmu_path, tmp, name):
 
 
 def _fmpy_rows(fmu_path, name, outputs):
-    with FmuInstance(fmu_path, name) as inst:
+    # one BLAS thread, as the FMU's layer sets in a C host: a threaded matvec sums in
+    # another order
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"), FmuInstance(fmu_path, name) as inst:
         inst.setup(0.0)
         inst.enter_initialization()
         inst.set(INPUTS[name])
