@@ -219,12 +219,16 @@ def _ecos_command() -> str:
     return f"{binary} " if os.access(binary, os.X_OK) else f"chmod +x {binary} && {binary} "
 
 
-def cmd_sweep(args) -> int:
+def _needs_dask(command: str) -> None:
     try:
         import distributed  # noqa: F401
     except ImportError:
-        raise ValueError("cosim sweep needs dask.distributed: pip install "
+        raise ValueError(f"cosim {command} needs dask.distributed: pip install "
                          "'induced-seismicity-cosim[sweep]'") from None
+
+
+def cmd_sweep(args) -> int:
+    _needs_dask("sweep")
     from .folder import check_writable
     from .sweep import summarise, sweep
     scenario = load(args)
@@ -234,7 +238,7 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
     out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-sweep"))
     _checked(scenario)
-    _fmus_ready(args)
+    _fmus_ready(args, None, scenario.geometry)
     progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
     result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
                    args.workers, progress, build=False)
@@ -253,11 +257,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_study(args) -> int:
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        raise ValueError("cosim study needs dask.distributed: pip install "
-                         "'induced-seismicity-cosim[sweep]'") from None
+    _needs_dask("study")
     from .folder import check_writable
     from .study import DEFAULT_LIMITS, rate_limit_study
     scenario = load(args)

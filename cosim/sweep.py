@@ -30,6 +30,7 @@ import sys
 import tempfile
 import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,32 @@ def _fmu_folder(fmus: dict[str, bytes]) -> Path:
             (folder / name).write_bytes(blob)
         _FMU_CACHE[key] = folder
     return _FMU_CACHE[key]
+
+
+def _fmu_bundle(scenario: Scenario, fmu_dir: Path, build: bool) -> dict[str, bytes]:
+    """The closed-loop FMUs the scenario runs on, by path relative to ``fmu_dir`` (its
+    geometry's sub-folder where it names one), for :func:`_fmu_folder` on the workers."""
+    from .fmus import geometry_dir, locate_fmus
+    base = Path(fmu_dir)
+    paths = locate_fmus(base, build, geometry=scenario.geometry)
+    sub = geometry_dir(base, scenario.geometry).relative_to(base)
+    return {str(sub / p.name): p.read_bytes() for p in paths}
+
+
+@contextmanager
+def _client(scheduler: str | None, n_workers: int):
+    """A Dask client on ``scheduler``, or on a local cluster of ``n_workers`` processes
+    (one thread each) that is closed with it."""
+    from dask.distributed import Client, LocalCluster
+    cluster = None if scheduler is not None else LocalCluster(
+        n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    client = Client(scheduler or cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 class _Series(Observer):
@@ -190,24 +217,16 @@ def _check_header(out: Path, header: dict) -> None:
 def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
           scheduler: str | None = None, workers: int | None = None, progress=None,
           build: bool = True) -> dict:
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    from .fmus import locate_fmus
+    from dask.distributed import as_completed
     out = Path(out)
     header = {"scenario": scenario.to_json(), "seed": seed}
     _check_header(out, header)
     done = _read_done(out / SAMPLES)
     missing = [i for i in range(samples) if i not in done]
-    fmus = {p.name: p.read_bytes() for p in locate_fmus(fmu_dir, build)}
+    fmus = _fmu_bundle(scenario, fmu_dir, build)
     wall = time.perf_counter()
     if missing:
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                   threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-        client = Client(scheduler or cluster)
-        try:
+        with _client(scheduler, workers or os.cpu_count() or 1) as client:
             scenario_json = scenario.to_json()
             fmus_future = client.scatter([fmus], broadcast=True)[0]
             futures = [client.submit(run_sample, scenario_json, seed, i, fmus_future,
@@ -221,10 +240,6 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
                     done[record["sample"]] = record
                     if progress:
                         progress(n, len(missing))
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
     wall = time.perf_counter() - wall
     records = [done[i] for i in sorted(done) if i < samples]
     write_table(out, records)
@@ -301,19 +316,9 @@ def run_cases(scenario: Scenario, cases: list[dict], fmu_dir: Path,
               scheduler: str | None = None, workers: int | None = None, progress=None,
               build: bool = True) -> list[dict]:
     """Every case on Dask (a local cluster unless ``scheduler`` names one), in order."""
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    from .fmus import geometry_dir, locate_fmus
-    base = Path(fmu_dir)
-    paths = locate_fmus(base, build, geometry=scenario.geometry)
-    sub = geometry_dir(base, scenario.geometry).relative_to(base)
-    fmus = {str(sub / p.name): p.read_bytes() for p in paths}
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or min(len(cases), os.cpu_count() or 1),
-                               threads_per_worker=1, processes=True, dashboard_address=None)
-    client = Client(scheduler or cluster)
-    try:
+    from dask.distributed import as_completed
+    fmus = _fmu_bundle(scenario, fmu_dir, build)
+    with _client(scheduler, workers or min(len(cases), os.cpu_count() or 1)) as client:
         scenario_json = scenario.to_json()
         fmus_future = client.scatter([fmus], broadcast=True)[0]
         futures = {client.submit(run_case, scenario_json, c, fmus_future, pure=False): i
@@ -323,8 +328,4 @@ def run_cases(scenario: Scenario, cases: list[dict], fmu_dir: Path,
             results[futures[future]] = future.result()
             if progress:
                 progress(n, len(cases))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return results

@@ -83,14 +83,13 @@ class ReservoirModel:
             np.concatenate([zero, w[m_u]]), np.concatenate([mean, zero]),
             np.concatenate([zero, mean])]
         self._of_uR = np.array(rows)
-        # (A_i / A) w_i: one product per sub-step gives every region's share of R_mean
-        self._share_of_R = self.disc.region_weights * (self.disc.region_area
-                                                       / self.disc.area)[:, None]
-        # [mean; shares]: R_mean and every region's share in one product per sub-step
-        self._event_weights = np.vstack([self.disc.mean_weights, self._share_of_R])
+        # [w_mean; (A_i / A) w_i]: R_mean and every region's share of it, in one product
+        # per sub-step
+        self._event_weights = np.vstack([
+            self.disc.mean_weights,
+            self.disc.region_weights * (self.disc.region_area / self.disc.area)[:, None]])
         if not self.diffusion.dense:  # no dense product that grows with the mesh
             self._of_uR = sp.csr_matrix(self._of_uR)
-            self._share_of_R = sp.csr_matrix(self._share_of_R)
             self._event_weights = sp.csr_matrix(self._event_weights)
         self.m_u = geometry.n_pressure_regions
         self.state = self.initial_state()
@@ -189,7 +188,7 @@ class ReservoirModel:
 
     @property
     def n_event_regions(self) -> int:
-        return self._share_of_R.shape[0]
+        return self._event_weights.shape[0] - 1
 
     def output_names(self) -> list[str]:
         """The names of :meth:`outputs`, as the FMU declares them."""
