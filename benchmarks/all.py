@@ -1,7 +1,7 @@
 """Every speed figure the docs quote, measured in one run on this machine, with the
 machine, the date and the commit printed first. Medians of ``--repeat`` interleaved runs.
 
-    python benchmarks/all.py [--repeat 5] [--quick] [--fmus fmus]
+    python benchmarks/all.py [--repeat 5] [--quick] [--instructions] [--fmus fmus]
 
 1. ``cosim run scenario-1`` as a user runs it (a subprocess; FMUs built, the spin-up
    cache warm), whole process, and the phases of one run from its summary;
@@ -11,7 +11,9 @@ machine, the date and the commit printed first. Medians of ``--repeat`` interlea
 3. the per-step cost at refinement levels 2..4 and the growth exponent, quiet and with a
    second CPU-bound process (another ``cosim run`` in a loop) on the other core;
 4. the monolithic BDF comparison (``benchmarks/monolithic_bdf.py``, 3 years) and the
-   sweep speed-up on 2 workers (``benchmarks/sweep_speedup.py``) unless ``--quick``.
+   sweep speed-up on 2 workers (``benchmarks/sweep_speedup.py``) unless ``--quick``;
+   with ``--instructions``, instructions a step under valgrind
+   (``benchmarks/instructions.py``): the figures that do not move with the load.
 """
 from __future__ import annotations
 
@@ -107,14 +109,19 @@ def step_costs(fmus: Path, repeat: int) -> None:
         limited = law_cost(dict(setup.controller_params, rate_limit=1, Q_max=1.0))
     s = replace(load_scenario("scenario-1").with_options(duration=2 * 365.25 * DAY),
                 spin_up=False)
-    loop = {e: median(lambda e=e: simulate(s, engine=e, fmus=fmus, record=False)
-                      .summary["wall_time_steps_s"] / s.n_steps, repeat)
-            for e in ("inprocess", "fmu")}
+    def per_step(engine):
+        return simulate(s, engine=engine, fmus=fmus, record=False) \
+            .summary["wall_time_steps_s"] / s.n_steps
+    # interleaved, so that a slow spell of the machine hits both engines
+    pairs = [(per_step("inprocess"), per_step("fmu")) for _ in range(repeat)]
+    loop = {"inprocess": statistics.median(p[0] for p in pairs),
+            "fmu": statistics.median(p[1] for p in pairs)}
+    ratio = statistics.median(f / i for i, f in pairs)
     print(f"2. level 0, us a step (median of {repeat}): plant {plant * 1e6:.1f}; law "
           f"{free * 1e6:.1f}, with the rate limit active {limited * 1e6:.1f}")
     print(f"   closed loop in-process {loop['inprocess'] * 1e6:.1f}, through the FMUs "
           f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
-          f" a step, ratio {loop['fmu'] / loop['inprocess']:.2f}")
+          f" a step, ratio {ratio:.2f} (median of the interleaved pairs)")
 
 
 def scaling(fmus: Path, levels, loaded: bool) -> None:
@@ -148,9 +155,12 @@ def scaling(fmus: Path, levels, loaded: bool) -> None:
             load.wait()
 
 
-def scripts(fmus: Path) -> None:
-    for script, args in (("monolithic_bdf.py", ["--years", "3", "--fmus", str(fmus)]),
-                         ("sweep_speedup.py", ["--fmus", str(fmus)])):
+def scripts(fmus: Path, instructions: bool) -> None:
+    runs = [("monolithic_bdf.py", ["--years", "3", "--budget", "300", "--fmus", str(fmus)]),
+            ("sweep_speedup.py", ["--fmus", str(fmus)])]
+    if instructions:
+        runs.append(("instructions.py", ["--fmus", str(fmus.resolve())]))
+    for script, args in runs:
         print(f"4. python benchmarks/{script} {' '.join(args)}", flush=True)
         out = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True,
                              text=True)
@@ -162,6 +172,8 @@ def main(argv=None) -> None:
     a.add_argument("--repeat", type=int, default=5)
     a.add_argument("--quick", action="store_true", help="skip the long parts 3 and 4")
     a.add_argument("--fmus", type=Path, default=Path("fmus"))
+    a.add_argument("--instructions", action="store_true",
+                   help="also count instructions a step under valgrind (instructions.py)")
     args = a.parse_args(argv)
     from cosim.fmus import build_fmus
     build_fmus(args.fmus)
@@ -171,7 +183,7 @@ def main(argv=None) -> None:
     if not args.quick:
         for loaded in (False, True):
             scaling(args.fmus, (2, 3, 4), loaded)
-        scripts(args.fmus)
+        scripts(args.fmus, args.instructions)
 
 
 if __name__ == "__main__":

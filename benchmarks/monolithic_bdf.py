@@ -10,7 +10,7 @@ Accuracy is measured against a fine-H reference: the sampled loop at H = ``--ref
 
     e_u = max_t,i |y_u,i - y_u,i^ref| [MPa],   e_N = |events(T) - events^ref(T)|.
 
-    python benchmarks/monolithic_bdf.py [--years 2] [--ref-step 1h] [--rtol 1e-3 1e-5]
+    python benchmarks/monolithic_bdf.py [--years 2] [--ref-step 1h] [--rtol 1e-3 1e-5] [--budget 600]
 
 Every figure comes from this one run on this machine.
 """
@@ -37,9 +37,19 @@ from reservoir.production import RESERVOIR_M3_PER_SURFACE_M3
 DAY = 86400.0
 
 
-def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
+class OverBudget(RuntimeError):
+    """The BDF run passed its wall-time budget; ``t`` is how far it got [s after t0]."""
+
+    def __init__(self, t: float, wall: float):
+        super().__init__(f"stopped after {wall:.0f} s at {t / 365.25 / DAY:.2f} yr")
+        self.t, self.wall = t, wall
+
+
+def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6, budget: float = 600.0):
     """solve_ivp BDF of the continuous loop from t0 over the scenario's duration; returns
-    (daily times, y_u on them (n, m_u), events at the end, wall time, nfev)."""
+    (daily times, y_u on them (n, m_u), events at the end, wall time, nfev). Raises
+    :class:`OverBudget` once it has run ``budget`` seconds: the discontinuous law makes
+    BDF take tiny steps, and a benchmark must end."""
     model = ReservoirModel(setup.plant_params)
     d, p = model.disc, setup.plant_params
     law = build_law(setup.controller_params)
@@ -55,6 +65,8 @@ def monolithic(setup, spin, rtol: float, atol_scale: float = 1e-6):
     f = setup.production
 
     def rates(t, x):
+        if time.perf_counter() - wall > budget:
+            raise OverBudget(t - setup.t0, time.perf_counter() - wall)
         u, R, nu = x[:N], x[N:2 * N], x[2 * N:2 * N + law.m]
         tau = t - setup.t0
         r_u = start.y_u + (target - start.y_u) * signals.sigmoid(tau, s.pressure.duration,
@@ -102,6 +114,8 @@ def main(argv=None):
     a.add_argument("--ref-step", default="1h")
     a.add_argument("--rtol", type=float, nargs="+", default=[1e-3, 1e-5])
     a.add_argument("--fmus", type=Path, default=Path("fmus"))
+    a.add_argument("--budget", type=float, default=600.0,
+                   help="wall seconds allowed to each BDF run (default 600)")
     args = a.parse_args(argv)
     s = load_scenario("scenario-1")
     s = s.with_options(duration=round(args.years * 365.25) * DAY)
@@ -122,7 +136,13 @@ def main(argv=None):
               flush=True)
     for rtol in args.rtol:
         try:
-            t, y, n, wall, nfev = monolithic(setup, spin, rtol)
+            t, y, n, wall, nfev = monolithic(setup, spin, rtol, budget=args.budget)
+        except OverBudget as exc:
+            years = s.duration / 365.25 / DAY
+            print(f"{f'monolithic BDF rtol {rtol:g}':34s} {exc} of {years:g}: at least "
+                  f"{exc.wall / rows['fmu'][0]:.0f}x the FMU loop's time for the whole run "
+                  f"(a lower bound; its accuracy is not known)", flush=True)
+            continue
         except RuntimeError as exc:
             print(f"{f'monolithic BDF rtol {rtol:g}':34s} {exc}", flush=True)
             continue

@@ -29,11 +29,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmi_facade.slave import TableSlave
-from reservoir.regions import N_R_MAX, output_regions
+from fmi_facade.slave import TableSlave, all_finite
+from reservoir.regions import output_regions
 
 from .configure import build_law
-from .law import SampledSuperTwisting, tracking_errors
+from .law import SampledSuperTwisting, stacked_tracking_errors
 from .table import controller_table
 
 
@@ -57,14 +57,17 @@ class SuperTwistingController(TableSlave):
         super().__init__(**kwargs)
         t, regions = self.TABLE, self.REGIONS
         self.regions = regions
-        self._vr = {name: np.array(t.vrs(name)) for name in
-                    ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}
+        groups = {name: t.vrs(name) for name in
+                  ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}
+        # slices where the references are consecutive: views, no index arrays per step
+        self._vr = {name: t.index_of(vrs) for name, vrs in groups.items()}
         self._parameter_vrs = np.array([i for i, v in enumerate(t.rows)
                                         if v.causality == "parameter"])
-        self._input_vrs = np.concatenate([self._vr[g] for g in ("y_u", "y_R", "r_u", "r_R", "D")])
-        self._out_vrs = np.concatenate([self._vr[g] for g in ("Q", "sigma", "nu",
-                                                              "demand_residual")]
-                                       + [[t.vr("limit_active")]])
+        self._input_vrs = t.index_of([vr for g in ("y_u", "y_R", "r_u", "r_R", "D")
+                                      for vr in groups[g]])
+        self._limit_vr = t.vr("limit_active")
+        self._measured = t.index_of(groups["y_u"] + groups["y_R"])  # [y_u, y_R]
+        self._references = t.index_of(groups["r_u"] + groups["r_R"])
         self._built_for: bytes | None = None
         self.controller: SampledSuperTwisting | None = None
 
@@ -87,23 +90,27 @@ class SuperTwistingController(TableSlave):
     def _samples(self) -> tuple[np.ndarray, np.ndarray] | str:
         """(sigma, D) from the inputs, or a message naming the first bad input."""
         v = self.values
-        if not np.isfinite(v[self._input_vrs]).all():
+        if not all_finite(v[self._input_vrs]):
             for group in ("y_u", "y_R", "r_u", "r_R", "D"):
                 vals = v[self._vr[group]]
                 bad = np.flatnonzero(~np.isfinite(vals))
                 if bad.size:
                     return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
         vr = self._vr
-        sigma = tracking_errors(v[vr["y_u"]], v[vr["y_R"]], v[vr["r_u"]], v[vr["r_R"]],
-                                self._gamma10, self._R0star)
-        return sigma, v[vr["D"][: self.controller.law.n_r]]
+        sigma = stacked_tracking_errors(v[self._measured], v[self._references], self._gamma10,
+                                        self._R0star)
+        return sigma, v[vr["D"]][: self.controller.law.n_r]
 
     def _write(self, out) -> None:
-        ctrl = self.controller
-        residual = np.zeros(N_R_MAX)
+        ctrl, v, vr = self.controller, self.values, self._vr
+        v[vr["Q"]] = out.Q
+        v[vr["sigma"]] = ctrl.sigma
+        v[vr["nu"]] = ctrl.nu
+        residual = v[vr["demand_residual"]]  # a view when consecutive: written in place
+        residual[:] = 0.0
         residual[: ctrl.law.n_r] = ctrl.law.W @ out.Q - ctrl.demand
-        self.values[self._out_vrs] = np.concatenate([out.Q, ctrl.sigma, ctrl.nu, residual,
-                                                     [float(out.active)]])
+        v[vr["demand_residual"]] = residual
+        v[self._limit_vr] = float(out.active)
 
     def initial_outputs(self) -> None:
         samples = self._samples()
@@ -122,7 +129,7 @@ class SuperTwistingController(TableSlave):
         # the controller replaces its arrays on every step, so references are a snapshot
         saved = (ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited)
         out = ctrl.step(h, *samples)
-        if not (np.isfinite(out.Q).all() and np.isfinite(ctrl.nu).all()):
+        if not (all_finite(out.Q) and all_finite(ctrl.nu)):
             ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited = saved
             return "the command or nu would not be finite"
         self._write(out)

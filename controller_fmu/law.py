@@ -52,14 +52,25 @@ RANK_TOL = 1e-10  # relative singular-value floor for "full row rank"
 def spow(x, p: float) -> np.ndarray:
     """⌈x⌋^p = |x|^p sign(x), element-wise (0 at x = 0, also for p = 0)."""
     x = np.asarray(x, float)
-    return np.sign(x) * np.abs(x) ** p
+    if p == 0.0:  # l = -1 gives a2 = 0: the sign alone (and 0 at 0, where 0^0 = 1)
+        return np.sign(x)
+    return np.copysign(np.abs(x) ** p, x)
 
 
 def tracking_errors(y_u, y_R, r_u, r_R, gamma10: float, R0star: float) -> np.ndarray:
     """sigma = [y_u - r_u, (y_R - r_R)/(gamma10 R*0)] (eq:error)."""
-    sigma_u = np.asarray(y_u, float) - np.asarray(r_u, float)
-    sigma_R = (np.asarray(y_R, float) - np.asarray(r_R, float)) / (gamma10 * R0star)
-    return np.concatenate([np.atleast_1d(sigma_u), np.atleast_1d(sigma_R)])
+    return stacked_tracking_errors(
+        np.concatenate([np.atleast_1d(np.asarray(y_u, float)), np.atleast_1d(y_R)]),
+        np.concatenate([np.atleast_1d(np.asarray(r_u, float)), np.atleast_1d(r_R)]),
+        gamma10, R0star)
+
+
+def stacked_tracking_errors(y, r, gamma10: float, R0star: float) -> np.ndarray:
+    """:func:`tracking_errors` of y = [y_u, y_R] and r = [r_u, r_R], as the plant's outputs
+    and the controller's inputs lie (two operations: the stepping loop's form)."""
+    sigma = np.subtract(y, r, dtype=float)
+    sigma[-1] /= gamma10 * R0star
+    return sigma
 
 
 def _full_row_rank(A: np.ndarray, what: str, why: str) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller_fmu.configure import build_law
-from controller_fmu.law import SampledSuperTwisting, tracking_errors
+from controller_fmu.law import SampledSuperTwisting, stacked_tracking_errors
 from plant_fmu.model import ReservoirModel
 from reservoir.regions import N_R_MAX
 
@@ -61,7 +61,8 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, dispatch
     d0 = m_u + 1  # first demand column of ``external``
 
     def command(y, ext, first=False):
-        sigma = tracking_errors(y[:m_u], y[m_u], ext[:m_u], ext[m_u], gamma10, R0star)
+        # y = [y_u, y_R, ...] and ext = [r_u, r_R, D]: eq:error on the first m_u + 1
+        sigma = stacked_tracking_errors(y[:m_u + 1], ext[:m_u + 1], gamma10, R0star)
         D = ext[d0: d0 + n_r]
         return controller.start(sigma, D) if first else controller.step(H, sigma, D)
 

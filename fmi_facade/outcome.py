@@ -15,13 +15,20 @@ import ctypes
 import sys
 import threading
 
+import numpy as np
+
 MESSAGE_SIZE = 2048
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+#: flags per value reference: the layer may serve fmi2GetReal (fmi2SetReal) of it in the
+#: step phase straight from the shared values, without calling into Python
+SERVE_GET, SERVE_SET = 1, 2
 
 
 class Outcome(ctypes.Structure):
     _fields_ = [("status", ctypes.c_int32), ("phase", ctypes.c_int32),
                 ("terminated", ctypes.c_int32), ("reserved", ctypes.c_int32),
+                ("n_values", ctypes.c_uint64), ("values", ctypes.c_void_p),
+                ("serve", ctypes.c_void_p),
                 ("message", ctypes.c_char * MESSAGE_SIZE)]
 
 
@@ -30,6 +37,17 @@ def claim() -> Outcome | None:
     table = getattr(sys, "_cosim_fmi2_outcome", None)
     address = table.pop(threading.get_ident(), None) if table else None
     return Outcome.from_address(address) if address else None
+
+
+def share(outcome: Outcome, values: np.ndarray, serve: np.ndarray) -> None:
+    """Let the layer read and write ``values`` (float64, one per value reference) where
+    ``serve`` (uint8 flags) allows. Both arrays must outlive the instance and never be
+    replaced, only written in place."""
+    assert values.dtype == np.float64 and values.flags.c_contiguous
+    assert serve.dtype == np.uint8 and serve.shape == values.shape
+    outcome.serve = serve.ctypes.data
+    outcome.n_values = values.size
+    outcome.values = values.ctypes.data
 
 
 def record(outcome: Outcome, status: int, message: str) -> None:

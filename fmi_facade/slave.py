@@ -90,6 +90,13 @@ def _empty_per_vr(vrs, *args):
     return [""] * len(vrs)
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every entry is finite: x * 0 is 0 where x is finite and NaN elsewhere, and
+    its sum cannot overflow. Two ufunc calls, where np.isfinite(x).all() is three with
+    a Python-level method, which counts in a per-step check."""
+    return math.isfinite(np.add.reduce(x * 0.0))
+
+
 def hold_reference(obj) -> None:
     """Keep one more reference to ``obj`` for the life of the process (see build.py)."""
     _PINNED.append(obj)
@@ -108,8 +115,15 @@ class TableSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         self._outcome = _outcome.claim()
         super().__init__(**kwargs)
+        # replaced never, written in place only: the layer may hold its address
         self.values = np.array(self.TABLE.start_values(), dtype=float)
         self._types = [v.type for v in self.TABLE.rows]
+        if self._outcome is not None:
+            self._serve = np.array([
+                (_outcome.SERVE_GET if v.type == "Real" else 0)
+                | (_outcome.SERVE_SET if v.type == "Real" and v.causality == "input" else 0)
+                for v in self.TABLE.rows], dtype=np.uint8)
+            _outcome.share(self._outcome, self.values, self._serve)
         # The stepping loop sets and gets the same few lists of references every step:
         # they are validated once per (kind, references, phase) and cached as an index.
         self._checked: dict[tuple, np.ndarray] = {}
@@ -333,7 +347,7 @@ class TableSlave(Fmi2Slave):
         phase = int(state["__phase"])
         if not 0 <= phase < len(PHASES):
             self._fail("fmi2SetFMUstate: the state has an unknown phase")
-        self.values = state["__values"].copy()
+        self.values[:] = state["__values"]
         self.time = float(state["__time"])
         self.phase = PHASES[phase]
         if self.phase in ("step", "terminated"):

@@ -9,6 +9,8 @@ exponents and the display units users read (MPa, km, year, events/yr).
 """
 from __future__ import annotations
 
+import numpy as np
+
 from dataclasses import dataclass, field
 
 from reservoir.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
@@ -121,6 +123,14 @@ class VariableTable:
             out.append(self.index[f"{prefix}[{i}]"])
             i += 1
         return out
+
+    def index_of(self, vrs) -> slice | np.ndarray:
+        """An index into the values for these references: a slice when they are
+        consecutive (a view, and no index array to convert on every step)."""
+        vrs = [int(v) for v in vrs]
+        if vrs and vrs == list(range(vrs[0], vrs[0] + len(vrs))):
+            return slice(vrs[0], vrs[0] + len(vrs))
+        return np.array(vrs, dtype=np.intp)
 
     def start_values(self) -> list[float]:
         return [0.0 if v.start is None else float(v.start) for v in self.rows]

@@ -17,7 +17,7 @@ from fmi_facade.variables import POSITIVE, SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
 from reservoir.parameters import PlantParameters
 
-from .model import PlantState, ReservoirModel, _cached_geometry
+from .model import NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
 
 MODEL_IDENTIFIER = "ReservoirPlant"
 INITIAL_STATE_FILE = "initial_state.bin"
@@ -123,11 +123,11 @@ class ReservoirPlant(TableSlave):
         super().__init__(**kwargs)
         t = self.TABLE
         self._param_vrs = [t.vr(n) for n in PARAMETER_NAMES]
-        self._q_vrs = t.vrs("Q")
+        self._q_vrs = t.index_of(t.vrs("Q"))
         first_out = t.vr("y_u[1]")
         g = self.GEOMETRY
-        self._out_vrs = list(range(first_out, first_out + g.n_pressure_regions + 4
-                                   + len(g.event_region_names)))
+        self._out_vrs = t.index_of(range(first_out, first_out + g.n_pressure_regions + 4
+                                         + len(g.event_region_names)))
         self.model: ReservoirModel | None = None
 
     def _parameters(self) -> PlantParameters:
@@ -163,14 +163,16 @@ class ReservoirPlant(TableSlave):
                     f"{self.model.params.max_step:g} s (at most {MAX_SUBSTEPS}); take "
                     f"shorter steps or raise max_step")
         Q = self.values[self._q_vrs]
+        # (a negligible step changes nothing and never looks at Q)
+        if self.model.step(Q, h) and (h >= NEGLIGIBLE_STEP or np.isfinite(Q).all()):
+            self.values[self._out_vrs] = self.model.last_outputs
+            return None
+        # a non-finite Q makes the outputs non-finite, so it is looked for only here
         if not np.isfinite(Q).all():
             i = np.flatnonzero(~np.isfinite(Q))[0]
             return f"input Q[{i + 1}] = {Q[i]} is not finite"
-        if not self.model.step(Q, h):
-            return (f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these inputs "
-                    f"gives non-finite pressures or rates")
-        self.values[self._out_vrs] = self.model.outputs()
-        return None
+        return (f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these inputs "
+                f"gives non-finite pressures or rates")
 
     def model_arrays(self) -> dict[str, np.ndarray]:
         s = self.model.state

@@ -132,6 +132,15 @@ class ReservoirModel:
         return self._advance(state, Q, H)[0]
 
     def _advance(self, state: PlantState, Q: np.ndarray, H: float):
+        # floating-point warnings off once per step: non-finite results are refused by
+        # the caller, and saturation is by design (plant_fmu.seismicity)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            new, out = self._sub_steps(state, Q, H, exact_at_zero=False)
+            if not math.isfinite(out[self.m_u + 2]):  # maybe g = 0 at a node: see seismicity
+                new, out = self._sub_steps(state, Q, H, exact_at_zero=True)
+        return new, out
+
+    def _sub_steps(self, state: PlantState, Q: np.ndarray, H: float, exact_at_zero: bool):
         p = self.params
         n, dt = self.substeps(H)
         stepper = self.diffusion.stepper(dt)
@@ -147,7 +156,8 @@ class ReservoirModel:
         drive_dt, gamma2_dt, half_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt, 0.5 * dt
         for _ in range(n):
             u_new = stepper.step(u, forcing)
-            R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt)
+            R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt,
+                                exact_at_zero)
             rates_new = weights @ R
             counted += half_dt * (rates + rates_new)
             u, rates = u_new, rates_new
@@ -195,6 +205,12 @@ class ReservoirModel:
         m_u = self.geometry.n_pressure_regions
         return [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]", "u_mean", "R_mean", "events"] \
             + [f"events_region[{i + 1}]" for i in range(self.n_event_regions)]
+
+    @property
+    def last_outputs(self) -> np.ndarray:
+        """:meth:`outputs` of the model's state without the copy: read it, do not keep it
+        (the next step replaces it)."""
+        return self._outputs
 
     def outputs(self, state: PlantState | None = None) -> np.ndarray:
         """[y_u (m_u), y_R, u_mean, R_mean, events, events_region (one per region)], the

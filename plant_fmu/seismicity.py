@@ -11,8 +11,10 @@ at alpha/gamma2 under extreme extraction instead of blowing up. Under extreme in
 R decays like e^{g}; it is held at the smallest positive normal double rather than
 underflowing to zero, so log R stays defined.
 
-Written as straight-line numpy over every node (one expm1, one division, one errstate
-block): it is half of the plant's step at level 0.
+Written as straight-line numpy over every node, in place. At g = 0 exactly the ratio is
+0/0; :func:`logistic_update` gives NaN there unless ``exact_at_zero`` (one comparison
+and one masked write more). The plant takes the cheaper form and, in the rare step where
+a node has g = 0 exactly (its result is not finite), repeats the step with the exact one.
 """
 from __future__ import annotations
 
@@ -22,15 +24,24 @@ TINY = np.finfo(float).tiny
 
 
 def logistic_step(R0: np.ndarray, alpha: np.ndarray, gamma2: float, dt: float) -> np.ndarray:
-    return logistic_update(R0, alpha * dt, gamma2 * dt)
-
-
-def logistic_update(R0: np.ndarray, g: np.ndarray, gamma2_dt: float) -> np.ndarray:
-    """:func:`logistic_step` with g = alpha dt and gamma2 dt given (the plant forms g
-    without dividing the pressure change by dt and multiplying it back)."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        em1 = np.expm1(-g)  # e^{-g} - 1, exact near g = 0
-        ratio = em1 / -g  # (1 - e^{-g}) / g; 0/0 at g = 0, where the limit is 1
-        ratio[g == 0.0] = 1.0
-        R = R0 / ((em1 + 1.0) + gamma2_dt * R0 * ratio)
-    return np.maximum(R, TINY)
+        return logistic_update(R0, alpha * dt, gamma2 * dt, exact_at_zero=True)
+
+
+def logistic_update(R0: np.ndarray, g: np.ndarray, gamma2_dt: float,
+                    exact_at_zero: bool = False) -> np.ndarray:
+    """:func:`logistic_step` with g = alpha dt and gamma2 dt given (the plant forms g
+    without dividing the pressure change by dt and multiplying it back). The caller
+    silences numpy's floating-point warnings (overflow saturates, see above)."""
+    minus_g = np.negative(g)
+    em1 = np.expm1(minus_g)  # e^{-g} - 1, exact near g = 0
+    denominator = R0 * gamma2_dt
+    denominator *= em1
+    denominator /= minus_g  # gamma2 dt R0 (1 - e^{-g}) / g
+    if exact_at_zero:
+        zero = minus_g == 0.0
+        denominator[zero] = (R0 * gamma2_dt)[zero]  # the limit of the ratio is 1
+    em1 += 1.0  # e^{-g}, formed before the sum: the ratio term must not absorb the 1
+    denominator += em1
+    R = np.divide(R0, denominator, out=denominator)
+    return np.maximum(R, TINY, out=R)

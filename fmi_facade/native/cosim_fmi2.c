@@ -32,6 +32,9 @@
  *      scipy loaded corrupted the heap at host exit, and another FMU may still use it.
  *      If none works, fmi2Instantiate returns NULL after one log line that says what
  *      each candidate lacks and how to fix it.
+ *   4. fmi2GetReal and fmi2SetReal of the stepping loop without Python: the slave shares
+ *      its array of values with this layer, which copies Reals in and out of it in the
+ *      step phase (see served()).
  *
  * The layer links no libpython itself: every Python function it calls is looked up with
  * dlsym once an interpreter is chosen, so that it loads in any host.
@@ -99,8 +102,16 @@ struct cosim_outcome {
     int32_t phase;      /* the slave's phase: fmi_facade.slave.PHASES index */
     int32_t terminated; /* the slave cannot go on (answer to fmi2Terminated) */
     int32_t reserved;
+    /* The slave's values by value reference, and what this layer may serve from them
+     * without calling into Python (fmi_facade.outcome.SERVE_GET / SERVE_SET), in the step
+     * and terminated phases; NULL until the slave offers them. */
+    uint64_t n_values;
+    double *values;
+    const uint8_t *serve;
     char message[MESSAGE_SIZE]; /* the first reason recorded during the call */
 };
+#define SERVE_GET 1u
+#define SERVE_SET 2u
 
 #define MAGIC 0x636f7369u /* "cosi" */
 typedef struct {
@@ -734,6 +745,8 @@ FORWARD0(fmi2Terminate)
 EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     ENTER(c);
+    L->out.values = NULL; /* the old slave's buffer goes with it; the new one offers its own */
+    L->out.serve = NULL;
     offer_outcome(L, 1);
     fmi2Status s = in_fmi2Reset(L->inner);
     offer_outcome(L, 0);
@@ -749,11 +762,52 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
         if (n) { NEED(vr, #name); NEED(value, #name); } \
         return finish(L, in_##name(L->inner, vr, n, value), #name); \
     }
-FORWARD_VALUES(fmi2GetReal, fmi2Real)
+/* Reals served from the slave's own buffer (item 4 at the top). In the step phase a get of any Real
+ * variable, or a set of a Real input, only copies doubles: the slave reads its inputs
+ * from the buffer in fmi2DoStep and writes its outputs there, and the checks its Python
+ * _get/_set would make are the per-reference flags. Anything else (another phase, a
+ * parameter, an unknown reference) goes to Python, which refuses or serves it. This saves
+ * the GIL and pythonfmu's list building: about ten microseconds a call (benchmarks/). */
+static int served(const Layer *L, const fmi2ValueReference vr[], size_t n, uint8_t need)
+{
+    const struct cosim_outcome *o = &L->out;
+    if (!o->values || !(o->phase == 2 || (need == SERVE_GET && o->phase == 3)))
+        return 0;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= o->n_values || !(o->serve[vr[i]] & need))
+            return 0;
+    return 1;
+}
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                              fmi2Real value[])
+{
+    ENTER(c);
+    if (n) { NEED(vr, "fmi2GetReal"); NEED(value, "fmi2GetReal"); }
+    if (served(L, vr, n, SERVE_GET)) {
+        for (size_t i = 0; i < n; i++)
+            value[i] = L->out.values[vr[i]];
+        return fmi2OK;
+    }
+    return finish(L, in_fmi2GetReal(L->inner, vr, n, value), "fmi2GetReal");
+}
+
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                              const fmi2Real value[])
+{
+    ENTER(c);
+    if (n) { NEED(vr, "fmi2SetReal"); NEED(value, "fmi2SetReal"); }
+    if (served(L, vr, n, SERVE_SET)) {
+        for (size_t i = 0; i < n; i++)
+            L->out.values[vr[i]] = value[i];
+        return fmi2OK;
+    }
+    return finish(L, in_fmi2SetReal(L->inner, vr, n, value), "fmi2SetReal");
+}
+
 FORWARD_VALUES(fmi2GetInteger, fmi2Integer)
 FORWARD_VALUES(fmi2GetBoolean, fmi2Boolean)
 FORWARD_VALUES(fmi2GetString, fmi2String)
-FORWARD_VALUES(fmi2SetReal, const fmi2Real)
 FORWARD_VALUES(fmi2SetInteger, const fmi2Integer)
 FORWARD_VALUES(fmi2SetBoolean, const fmi2Boolean)
 FORWARD_VALUES(fmi2SetString, const fmi2String)

@@ -180,3 +180,25 @@ def test_controller_discards_a_nan_input_and_takes_the_retry(script_host, fmus):
     assert got[5][2] == "0"
     assert any("y_u[1] = nan" in line for line in stderr.splitlines()
                if line.startswith("[Discard]")), stderr
+
+
+def test_reals_served_by_the_layer_follow_states_and_reset(script_host, fmus):
+    """In the step phase the C layer serves fmi2GetReal and fmi2SetReal of inputs from
+    the slave's own values (no Python call). What it serves must be what the slave
+    steps with, and must follow fmi2SetFMUstate and fmi2Reset, which replace them."""
+    got, stderr = run(script_host, fmus["plant"], [
+        *INIT,
+        ("setr:{Q_1}:-3", "OK"), (f"step:0:{DAY}", "OK"), ("getr:{y_u_1}", "OK"),   # 3..5
+        ("save", "OK"),
+        ("setr:{Q_1}:-30", "OK"), (f"step:{DAY}:{DAY}", "OK"), ("getr:{y_u_1}", "OK"),
+        ("restore", "OK"), ("getr:{y_u_1}", "OK"), ("getr:{Q_1}", "OK"),          # 10..12
+        (f"step:{DAY}:{DAY}", "OK"), ("getr:{y_u_1}", "OK"),                     # 13, 14
+        ("setr:{diffusivity}:1", "Error"),       # a parameter is not served: refused
+        ("reset", "OK"), *INIT, ("getr:{Q_1}", "OK"), ("getr:{y_u_1}", "OK"),     # 20, 21
+    ])
+    after_one, after_big, restored = (float(got[i][2]) for i in (5, 9, 11))
+    assert restored == after_one and after_big < after_one  # -30 m3/s extracts more
+    assert float(got[12][2]) == -3.0          # the input restored with the state
+    assert float(got[14][2]) < after_one      # stepped on from the restored state
+    assert float(got[20][2]) == 0.0 and float(got[21][2]) > after_one  # fresh: u0
+    assert len(_errors(stderr)) == 1 and "diffusivity" in _errors(stderr)[0]

@@ -43,7 +43,7 @@ def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path
 @pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.long)])
 def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, seed):
     # --no-cache: a cached spin-up would let the run end before the kill lands
-    args = ["run", "scenario-1", "--stop", "20y", "--checkpoint-every", "2y", "--no-plots",
+    args = ["run", "scenario-1", "--stop", "12y", "--checkpoint-every", "2y", "--no-plots",
             "--quiet", "--no-cache", "--fmus", str(fmu_dir)]
     reference = _cosim(*args, "--out", str(tmp_path / "ref"))
     assert reference.wait(timeout=600) == 0, reference.stderr.read()

@@ -137,6 +137,30 @@ def test_logistic_step_matches_ode_solution(u_rate):
     assert many == pytest.approx(one_step, rel=1e-11)
 
 
+def test_a_node_with_g_exactly_zero_takes_the_limit_not_nan():
+    """alpha dt = 0 exactly: the ratio (1 - e^-g)/g is 0/0. The plant's cheap form gives
+    NaN there and the step is redone with the exact limit, R' = -gamma2 R^2 solved in
+    closed form: R = R0 / (1 + gamma2 R0 dt). The step is accepted, not refused."""
+    p = PlantParameters()
+    model = ReservoirModel(p)
+    Q = np.full(model.n_wells, -3.0)
+    dt = p.max_step
+    probe = model.advance(model.state, Q, dt)
+    du = probe.u - model.state.u
+    i = int(np.argmax(np.abs(du)))
+    drive_dt = p.gamma2 * p.background_rate * dt
+    gamma1 = model.gamma1.copy()
+    gamma1[i] = drive_dt / du[i]
+    while drive_dt - gamma1[i] * du[i] != 0.0:  # land on g = 0 exactly
+        gamma1[i] = np.nextafter(gamma1[i], np.inf if drive_dt - gamma1[i] * du[i] > 0
+                                 else -np.inf)
+    model.gamma1 = gamma1
+    R0 = model.state.R[i]
+    assert model.step(Q, dt)
+    assert model.state.R[i] == pytest.approx(R0 / (1 + p.gamma2 * R0 * dt), rel=1e-14)
+    assert np.isfinite(model.state.R).all()
+
+
 def test_model_sr_equals_closed_form_for_uniform_pressure_rate():
     """With Q = 0 and uniform u, u_t = 0 and R relaxes along the logistic to R*:
     R(t) = R* R0 / (R0 + (R* - R0) e^{-gamma2 R* t})."""
