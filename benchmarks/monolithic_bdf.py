@@ -156,6 +156,9 @@ def main(argv=None):
         w, k = min(equal)
         print(f"FMU co-simulation is {w / fmu_wall:.1f}x faster than the cheapest {k} with "
               f"equal or better accuracy")
+    elif not any(k.startswith("bdf") for k in rows):
+        print("no BDF run finished (see above): the speed-up is the lower bound printed, "
+              "and the accuracies were not compared")
     else:
         print("no BDF tolerance tried reached the FMU loop's accuracy; lower --rtol")
 

@@ -7,6 +7,7 @@ from this one run.
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -32,17 +33,26 @@ def main(argv=None):
         simulate(sample_scenario(s, factors(s, 0, i)), fmus=args.fmus, record=False)
         plain.append(time.perf_counter() - t)
     per_plain = min(plain)
-    walls = {}
+    walls, results = {}, {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as out:
             t = time.perf_counter()
-            sweep(s, args.samples, 0, Path(out), args.fmus, workers=workers)
+            results[workers] = sweep(s, args.samples, 0, Path(out), args.fmus, workers=workers)
             walls[workers] = time.perf_counter() - t
     print(f"scenario-1, {args.stop}, {args.samples} samples")
     print(f"  plain run of one sample (spin-up + loop, in this process): {per_plain:.2f} s")
     for w, wall in walls.items():
-        print(f"  sweep, {w} worker(s): {wall:.2f} s wall, {wall / args.samples:.2f} s per "
+        r = results[w]
+        inside = [rec["wall_time_s"] for rec in r["records"]]
+        compute = r["wall_time_s"]  # from the cluster's start to the last result
+        fixed = compute * w - sum(inside)
+        print(f"  sweep, {w} worker(s): {wall:.2f} s wall ({compute:.2f} s computing, the rest"
+              f" the FMU bundle, metrics.csv and the plots), {wall / args.samples:.2f} s per "
               f"sample, overhead {wall / args.samples * w - per_plain:+.2f} s per sample")
+        print(f"     a sample on a worker: median {statistics.median(inside):.2f} s, "
+              f"{statistics.median(inside) - per_plain:+.2f} s against the plain run (slowest "
+              f"{max(inside):.2f} s: a worker's first); the cluster's start, the FMU transfer and the idle tails "
+              f"{fixed:.2f} worker-s a sweep")
     print(f"  speed-up 2 workers / 1 worker: {walls[1] / walls[2]:.2f}")
 
 
