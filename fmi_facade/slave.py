@@ -16,6 +16,10 @@ the reason, whatever loggingOn says:
   * No Python exception ever reaches pythonfmu: its exception path (fmi2Fatal) releases
     objects it still uses, which corrupted the host's heap in our tests (a segfault in the
     garbage collector of a pytest host, seen here).
+The layer also serves the stepping loop's fmi2GetReal and fmi2SetReal of inputs from
+``self.values`` (shared through the same struct, see :func:`fmi_facade.outcome.share`),
+so that array is written in place and never replaced, and inputs are read from it in
+:meth:`TableSlave.advance`, never cached elsewhere.
 Without the layer (a slave created in Python) the reason goes to pythonfmu's log with
 status fmi2Error and the call returns fmi2OK. Log text is escaped for printf (``%`` ->
 ``%%``), since the wrapper uses it as a format string.

@@ -105,6 +105,7 @@ def test_an_unwritable_output_folder_is_refused_before_anything_runs(tmp_path):
     assert not (tmp_path / "fmus").exists()
 
 
+@pytest.mark.long  # a CLI sweep starts its own Dask cluster: ~14 s, in CI
 def test_sweep_writes_a_table_that_loads_as_numbers(tmp_path, fmu_dir):
     """metrics.csv reads back with the csv module and float() on every numeric cell."""
     import csv

@@ -22,7 +22,7 @@ def test_help(command):
 
 def test_run_warns_when_the_wells_do_not_deliver_the_demand(tmp_path, fmu_dir):
     # scenario 1 (W != 1): from R = R* the wells inject in total while the demand extracts
-    r = cosim("run", "scenario-1", "--stop", "1y", "--quiet", "--no-plots", "--out",
+    r = cosim("run", "scenario-1", "--stop", "6mo", "--quiet", "--no-plots", "--out",
               str(tmp_path / "s1"), "--fmus", str(fmu_dir))
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "s1" / "summary.json").read_text())

@@ -44,6 +44,7 @@ def test_sweep_on_two_workers_matches_a_local_run_of_each_sample(quick, fmu_dir,
     assert (tmp_path / "envelope.png").exists() and (tmp_path / "distributions.png").exists()
 
 
+@pytest.mark.long  # its own Dask cluster: ~8 s, in CI
 def test_failed_samples_are_reported_not_lost(quick, fmu_dir, tmp_path):
     broken = quick.with_options(overrides={"plant": {"max_step": 1e-9}})
     result = sweep(broken, 2, 0, tmp_path, fmu_dir, workers=2)
