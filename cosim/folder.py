@@ -11,9 +11,10 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
-from . import checkpoint
+from . import checkpoint, closed_loop
 from .fmus import locate_fmus
 from .observers import CsvObserver
 from .result import Result
@@ -51,7 +52,8 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
     extra = []
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
-        checkpoint.write_run(out, {"scenario": scenario.to_json(), "fmu_dir": str(fmus),
+        checkpoint.write_run(out, {"scenario": _with_its_weights(scenario).to_json(),
+                                   "fmu_dir": str(fmus),
                                    "fmu_sha256": [_sha256(p) for p in paths],
                                    "checkpoint_every_s": checkpoint_every})
         checkpoint.remove(out)
@@ -60,6 +62,17 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
                       cache=cache)
     result.save(out, results=False)
     return result
+
+
+def _with_its_weights(scenario: Scenario) -> Scenario:
+    """The scenario with the W it runs with written in as given weights, for run.json: a
+    resume then gives the FMUs and the summary this W instead of optimising it again in
+    another process, where the search (a local one, see controller_fmu.weights) could
+    end in another corner."""
+    if scenario.kind != "closed-loop":
+        return scenario
+    W = closed_loop.prepare(scenario).W
+    return replace(scenario, weights="given", weight_values=tuple(map(tuple, W.tolist())))
 
 
 def resume(out: Path, observers=()) -> Result:

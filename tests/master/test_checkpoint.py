@@ -40,6 +40,16 @@ def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path
     assert not (tmp_path / "ck" / "checkpoint.bin").exists()  # removed when complete
 
 
+def test_the_run_record_keeps_the_weights_the_run_used(short_scenario, fmu_dir, tmp_path):
+    """run.json holds W itself, not the recipe "optimised": a resume must not depend on a
+    local search ending in the same corner in another process."""
+    out = tmp_path / "ck"
+    summary = run_into(short_scenario, out, fmu_dir, checkpoint_every=30 * 86400.0).summary
+    recorded = json.loads((out / "run.json").read_text())["scenario"]
+    assert recorded["weights"] == "given"
+    assert [list(row) for row in recorded["weight_values"]] == summary["weights"]
+
+
 @pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.long)])
 def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, seed):
     # --no-cache: a cached spin-up would let the run end before the kill lands
