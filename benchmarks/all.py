@@ -91,8 +91,6 @@ def step_costs(fmus: Path, repeat: int) -> None:
     from threadpoolctl import threadpool_limits
     model = ReservoirModel(PlantParameters())
     Q = np.full(model.n_wells, -3.0)
-    with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs it
-        plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
     setup = closed_loop.prepare(load_scenario("scenario-1"))
     rng = np.random.default_rng(0)
     sigmas = rng.normal(0, 1e5, (64, setup.W.shape[1] and 6))
@@ -104,7 +102,8 @@ def step_costs(fmus: Path, repeat: int) -> None:
         k = iter(range(10**9))
         return median(lambda: per_call(lambda: c.step(DAY, sigmas[next(k) % 64], D), 3000),
                       repeat)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs them
+        plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
         free = law_cost(setup.controller_params)
         limited = law_cost(dict(setup.controller_params, rate_limit=1, Q_max=1.0))
     s = replace(load_scenario("scenario-1").with_options(duration=2 * 365.25 * DAY),

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from fmi_facade.slave import TableSlave, all_finite
-from reservoir.regions import output_regions
+from reservoir.regions import N_R_MAX, output_regions
 
 from .configure import build_law
 from .law import SampledSuperTwisting, stacked_tracking_errors
@@ -106,8 +106,7 @@ class SuperTwistingController(TableSlave):
         v[vr["Q"]] = out.Q
         v[vr["sigma"]] = ctrl.sigma
         v[vr["nu"]] = ctrl.nu
-        residual = v[vr["demand_residual"]]  # a view when consecutive: written in place
-        residual[:] = 0.0
+        residual = np.zeros(N_R_MAX)  # unused rows report 0
         residual[: ctrl.law.n_r] = ctrl.law.W @ out.Q - ctrl.demand
         v[vr["demand_residual"]] = residual
         v[self._limit_vr] = float(out.active)

@@ -767,7 +767,9 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
  * from the buffer in fmi2DoStep and writes its outputs there, and the checks its Python
  * _get/_set would make are the per-reference flags. Anything else (another phase, a
  * parameter, an unknown reference) goes to Python, which refuses or serves it. This saves
- * the GIL and pythonfmu's list building: about ten microseconds a call (benchmarks/). */
+ * the GIL and pythonfmu's list building: a get of one value from fmpy took 1.4 instead of
+ * 3.4 us here (2026-12-17), and the FMU boundary 184k instead of 330k instructions a
+ * closed-loop step (benchmarks/instructions.py). */
 static int served(const Layer *L, const fmi2ValueReference vr[], size_t n, uint8_t need)
 {
     const struct cosim_outcome *o = &L->out;
