@@ -21,8 +21,9 @@ This is a local search: it does not prove a global optimum.
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
-from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import null_space
@@ -60,21 +61,55 @@ class OptimisedWeights:
 
 def optimise_weights(B0: np.ndarray, pattern: np.ndarray, starts: int = 24,
                      seed: int = 0) -> OptimisedWeights:
-    """The search is deterministic (seeded) but takes ~0.25 s, and the FMU's default W,
-    every scenario's preparation, sweeps and resumes ask for the same designs: it runs
-    once per (B0, pattern) in a process. The returned W is read-only."""
+    """The search is deterministic (seeded) but takes about half a second, and the FMU's
+    default W, every scenario's preparation, sweeps and resumes ask for the same designs:
+    it runs once per (B0, pattern) in a process, and a caller may keep the results
+    across processes (:func:`searches`, :func:`remember`). The returned W is read-only."""
     B0 = np.asarray(B0, float)
     pattern = np.atleast_2d(np.asarray(pattern, float))
-    return _cached(B0.tobytes(), B0.shape, pattern.tobytes(), pattern.shape, starts, seed)
-
-
-@lru_cache(maxsize=32)
-def _cached(B0: bytes, B0_shape, pattern: bytes, pattern_shape, starts: int,
-            seed: int) -> OptimisedWeights:
-    found = _optimise(np.frombuffer(B0).reshape(B0_shape),
-                      np.frombuffer(pattern).reshape(pattern_shape), starts, seed)
-    found.W.flags.writeable = False
+    key = search_key(B0, pattern, starts, seed)
+    found = _FOUND.get(key)
+    if found is None or found.W.shape != pattern.shape:
+        found = _optimise(B0, pattern, starts, seed)
+        found.W.flags.writeable = False
+        _FOUND[key] = found
     return found
+
+
+_FOUND: dict[str, OptimisedWeights] = {}
+
+
+def search_key(B0: np.ndarray, pattern: np.ndarray, starts: int, seed: int) -> str:
+    """Everything a search's result depends on: its inputs, this module's source and the
+    numpy and scipy versions (SLSQP and the SVD may round differently in another)."""
+    import scipy
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    for part in (np.__version__, scipy.__version__, B0.shape, pattern.shape, starts, seed):
+        h.update(repr(part).encode())
+    h.update(np.ascontiguousarray(B0, float).tobytes())
+    h.update(np.ascontiguousarray(pattern, float).tobytes())
+    return h.hexdigest()
+
+
+def searches() -> dict[str, dict]:
+    """The searches this process has run or been given, JSON-ready by :func:`search_key`
+    (floats as their exact repr)."""
+    return {key: {"W": f.W.tolist(), "cost": f.cost, "cost_ones": f.cost_ones}
+            for key, f in _FOUND.items()}
+
+
+def remember(known: dict[str, dict]) -> None:
+    """Take results of :func:`searches` (from another process): a search with the same
+    key then returns them instead of running. An entry that is not of that form is
+    skipped."""
+    for key, entry in known.items():
+        try:
+            W = np.array(entry["W"], dtype=float, ndmin=2)
+            found = OptimisedWeights(W, float(entry["cost"]), float(entry["cost_ones"]))
+        except (KeyError, TypeError, ValueError):
+            continue
+        W.flags.writeable = False
+        _FOUND.setdefault(key, found)
 
 
 def _optimise(B0: np.ndarray, pattern: np.ndarray, starts: int, seed: int) -> OptimisedWeights:

@@ -90,6 +90,36 @@ class SpinUpCache:
         atomic_write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
 
 
+    # ----- the W searches (controller_fmu.weights), half a second each ---------------------
+    def load_weights(self) -> None:
+        """Give this process the W searches kept here (none if the file is unreadable)."""
+        from controller_fmu import weights
+        try:
+            known = json.loads((self.folder / WEIGHTS_FILE).read_text())
+        except (OSError, ValueError):
+            return
+        if isinstance(known, dict):
+            weights.remember(known)
+
+    def save_weights(self) -> None:
+        """Keep this process's W searches here, beside those already kept."""
+        from controller_fmu import weights
+        found = weights.searches()
+        try:
+            kept = json.loads((self.folder / WEIGHTS_FILE).read_text())
+        except (OSError, ValueError):
+            kept = {}
+        if not isinstance(kept, dict) or set(found) <= set(kept):
+            return
+        kept.update(found)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.folder / WEIGHTS_FILE, json.dumps(kept))
+
+
+#: the W searches, by controller_fmu.weights.search_key
+WEIGHTS_FILE = "weights.json"
+
+
 def default_cache_dir() -> Path:
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "induced-seismicity-cosim" / "spin-up"

@@ -120,12 +120,17 @@ def cmd_run(args) -> int:
         if scenario.kind == "history":
             raise ValueError("--checkpoint-every: only closed-loop scenarios are checkpointed")
         every = parse_duration(args.checkpoint_every, "--checkpoint-every")
+    cache = _cache(args)
+    if cache:
+        cache.load_weights()  # before the first W search: _checked prepares the scenario
     _checked(scenario)
     names = ("ReservoirPlant",) if scenario.kind == "history" else None
     _fmus_ready(args, names, scenario.geometry)
     progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
     result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)], every,
-                      cache=_cache(args))
+                      cache=cache)
+    if cache:
+        cache.save_weights()
     _report(result.summary)
     return _plots(args, result, out)
 
@@ -142,7 +147,7 @@ def cmd_resume(args) -> int:
 
 def _plots(args, result, out: Path) -> int:
     if not args.no_plots:
-        result.plot(out)
+        result.plot(out, processes=2)  # both cores: the figures took as long as the loop
     print(f"results in {out}/")
     return 0
 
@@ -421,7 +426,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
     r.add_argument("--no-cache", action="store_true",
-                   help="spin up again instead of reusing the cached spin-up and baseline")
+                   help="spin up and search W again instead of reusing the cached "
+                        "spin-up, baseline and W")
     r.add_argument("--checkpoint-every", metavar="DURATION",
                    help="write a checkpoint every DURATION of simulated time, e.g. 5y; "
                         "continue an interrupted run with cosim resume")
@@ -526,13 +532,16 @@ def cmd_retarget(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, exiting: bool = False) -> int:
+    """The command line; ``exiting``: the process ends when this returns (see entry)."""
     import signal
 
     from .interrupt import Interrupted, install
     args = None
+    guard = install()
+    guard.ignore_after = exiting
     try:
-        with install() as guard:  # Ctrl-C and SIGTERM: see cosim.interrupt
+        with guard:  # Ctrl-C and SIGTERM: see cosim.interrupt
             args = parser().parse_args(argv)
             return args.func(args)
     except KeyboardInterrupt as exc:
@@ -551,5 +560,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+def entry() -> None:
+    """The ``cosim`` command. Once main has returned, every file is complete and the
+    summary printed: a Ctrl-C during the interpreter's shutdown then changes nothing, and
+    the exit status stays main's (it was -2, killed by SIGINT, when one came there)."""
+    sys.exit(main(exiting=True))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

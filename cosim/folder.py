@@ -3,7 +3,8 @@ call with a CSV-writing observer (and a checkpointing one), then the baseline an
 summary beside it.
 
 Folder contents: ``results.csv`` (streamed as the run goes, every ``record_every``-th
-point), ``baseline.csv``, ``summary.json``; with checkpoints also ``run.json`` and
+point, formatted by a child process where the system can fork: :mod:`cosim.row_writer`),
+``baseline.csv``, ``summary.json``; with checkpoints also ``run.json`` and
 ``checkpoint.bin`` (:mod:`cosim.checkpoint`) until the run completes.
 """
 from __future__ import annotations
@@ -48,7 +49,7 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
              checkpoint_every: float | None = None, cache=None) -> Result:
     out = Path(out)
     csv = CsvObserver(out / "results.csv", scenario.record_every,
-                      keep_partial=bool(checkpoint_every))
+                      keep_partial=bool(checkpoint_every), background=True)
     extra = []
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
@@ -101,7 +102,7 @@ def resume(out: Path, observers=()) -> Result:
         raise checkpoint.CheckpointError(f"{out}: results.csv.partial is missing")
     meta, states, arrays = loaded
     csv = CsvObserver(out / "results.csv", scenario.record_every, resume_at=meta["csv_bytes"],
-                      keep_partial=True)
+                      keep_partial=True, background=True)
     point = Resume(meta["k"], states, (meta["metrics"], arrays), meta["outputs_t0"],
                    meta["spin_wall"], Table.from_csv(out / "baseline.csv"))
     result = run_closed_loop(scenario, fmus=fmu_dir, build=False, resume=point,

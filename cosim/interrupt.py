@@ -13,6 +13,8 @@ those frames; then it raises :class:`Interrupted` (a ``KeyboardInterrupt``), whi
 ``with`` blocks that own the instances unwind in order. Later signals are noted and
 ignored, so the clean-up itself is never cut short.
 
+Around ``os.fork`` (:func:`held`) signals are only noted in the same way.
+
 Every file opened for writing whose name contains ``.partial`` is noted (an audit hook on
 ``open``); :meth:`Guard.remove_partials` deletes those still there, except the ones the
 caller keeps (an explicit checkpoint's ``results.csv.partial``).
@@ -25,6 +27,7 @@ import os
 import signal
 import sys
 import threading
+from contextlib import contextmanager
 from pathlib import Path
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -71,6 +74,8 @@ class Guard:
         self.active = False
         self.partials: set[str] = set()
         self._previous: dict[int, object] = {}
+        #: leave SIGINT and SIGTERM ignored on exit (the process ends next: cosim.cli.entry)
+        self.ignore_after = False
 
     def __enter__(self) -> "Guard":
         self.pending, self.raised, self.active = None, False, True
@@ -90,8 +95,8 @@ class Guard:
             for signum, handler in self._previous.items():
                 # after an interruption the process only reports and exits: a second
                 # Ctrl-C must not cut that short
-                interrupted = self.raised and signum != signal.SIGALRM
-                signal.signal(signum, signal.SIG_IGN if interrupted else handler)
+                ignore = (self.raised or self.ignore_after) and signum != signal.SIGALRM
+                signal.signal(signum, signal.SIG_IGN if ignore else handler)
             self._previous.clear()
 
     def _handler(self, signum, frame):
@@ -106,7 +111,7 @@ class Guard:
             self._deliver(frame)
 
     def _deliver(self, frame):
-        if _unsafe(frame):
+        if _held or _unsafe(frame):
             signal.setitimer(signal.ITIMER_REAL, RECHECK_S)
             return
         signal.setitimer(signal.ITIMER_REAL, 0)
@@ -139,6 +144,20 @@ class Guard:
 
 
 _GUARD: Guard | None = None
+_held = 0
+
+
+@contextmanager
+def held():
+    """Signals noted but not raised inside (delivered 20 ms after it ends): around
+    ``os.fork``, whose at-fork callbacks swallow an exception and whose child must never
+    run the parent's clean-up (:mod:`cosim.forked`)."""
+    global _held
+    _held += 1
+    try:
+        yield
+    finally:
+        _held -= 1
 
 
 def install() -> Guard:

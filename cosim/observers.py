@@ -25,6 +25,8 @@ from typing import Callable
 
 import numpy as np
 
+from . import row_writer
+from .forked import can_fork
 from .table import csv_header
 
 CHUNK_ROWS = 2048
@@ -163,41 +165,42 @@ class CsvObserver(Observer):
     unfinished run (a checkpointed run resumes from it)."""
 
     def __init__(self, path: Path, every: int = 1, resume_at: int | None = None,
-                 keep_partial: bool = False):
+                 keep_partial: bool = False, background: bool = False):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.every, self.resume_at, self.keep_partial = max(1, int(every)), resume_at, \
             keep_partial
-        self.file = None
+        #: rows formatted by a child process where the system can fork
+        #: (:mod:`cosim.row_writer`; ``cosim run`` asks for it)
+        self.background = background and can_fork()
+        self.writer = None
 
     def on_start(self, run: RunInfo) -> None:
         self.n_steps = run.n_steps
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.resume_at is None:
-            self.file = open(self.partial, "wb")
-            self.file.write(csv_header(run.columns, run.units).encode())
+            file = open(self.partial, "wb")
+            file.write(csv_header(run.columns, run.units).encode())
         else:
-            self.file = open(self.partial, "rb+")
-            self.file.truncate(self.resume_at)
-            self.file.seek(self.resume_at)
+            file = open(self.partial, "rb+")
+            file.truncate(self.resume_at)
+            file.seek(self.resume_at)
+        kind = row_writer.ForkedWriter if self.background else row_writer.InlineWriter
+        self.writer = kind(file, len(run.columns))
 
     def on_block(self, k0: int, rows: np.ndarray) -> None:
         k = np.arange(k0, k0 + len(rows))
-        keep = (k % self.every == 0) | (k == self.n_steps)
-        # repr round-trips a float64 exactly, so a results file compares to 1e-16
-        self.file.write("".join(",".join(map(repr, row)) + "\n"
-                                for row in rows[keep].tolist()).encode())
+        self.writer.write(rows[(k % self.every == 0) | (k == self.n_steps)])
 
     def sync(self) -> int:
         """Flush to disk; the file's length in bytes (for a checkpoint)."""
-        self.file.flush()
-        os.fsync(self.file.fileno())
-        return self.file.tell()
+        return self.writer.sync()
 
     def on_end(self, completed: bool) -> None:
-        if self.file is None:
+        if self.writer is None:
             return
-        self.file.close()
+        writer, self.writer = self.writer, None
+        writer.close(completed)
         if completed:
             os.replace(self.partial, self.path)
         elif not self.keep_partial:

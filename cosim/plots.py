@@ -25,6 +25,7 @@ from reservoir.regions import output_regions
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
 from .files import replacing
+from .forked import split
 
 MAX_POINTS = 1200  # the figures are 8 in at 120 dpi: ~960 pixels across
 
@@ -45,7 +46,9 @@ def _thin(n: int) -> slice:
     return slice(None, None, max(1, -(-n // MAX_POINTS)))
 
 
-def plot_result(result, out_dir: Path) -> list[Path]:
+def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
+    """The figures of ``result`` in ``out_dir``; ``processes=2`` draws half of them in a
+    forked child (:mod:`cosim.forked`), as ``cosim run`` does."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = result.summary
@@ -59,10 +62,18 @@ def plot_result(result, out_dir: Path) -> list[Path]:
     base_keep = _thin(len(base))
     base_year = year[0] + base["time"][base_keep] / SECONDS_PER_YEAR
     regions = _regions(s)
-    return [_outputs(out_dir, data, year, name, regions),
-            _wells(out_dir, data, year, name, regions),
-            _error_norm(out_dir, data, year, s),
-            _events(out_dir, data, year, _View(base, base_keep), base_year, s)]
+    jobs = [lambda: _outputs(out_dir, data, year, name, regions),
+            lambda: _wells(out_dir, data, year, name, regions),
+            lambda: _error_norm(out_dir, data, year, s),
+            lambda: _events(out_dir, data, year, _View(base, base_keep), base_year, s)]
+    if processes < 2:
+        return [job() for job in jobs]
+    _pyplot()  # imported once, before the fork
+    # split() gives every other job to the child: in this order both processes get about
+    # the same work (wells.png costs most)
+    balanced = (0, 1, 3, 2)
+    drawn = split([jobs[i] for i in balanced])
+    return [drawn[balanced.index(i)] for i in range(len(jobs))]
 
 
 class _View:

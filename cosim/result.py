@@ -52,9 +52,9 @@ class Result:
     def years(self) -> np.ndarray:
         return EPOCH_YEAR + (self.summary["start_time_s"] + self.time) / SECONDS_PER_YEAR
 
-    def plot(self, out_dir: Path) -> list[Path]:
+    def plot(self, out_dir: Path, processes: int = 1) -> list[Path]:
         from .plots import plot_result
-        return plot_result(self, Path(out_dir))
+        return plot_result(self, Path(out_dir), processes)
 
     def save(self, out_dir: Path, results: bool = True) -> Path:
         """Write ``results.csv`` (unless ``results`` is False, e.g. when an observer

@@ -49,9 +49,7 @@ class Table:
         return csv_header(self.names, self.units)
 
     def to_csv(self, path: Path) -> Path:
-        # repr round-trips a float64 exactly
-        return atomic_write(path, self.header() + "".join(",".join(map(repr, r)) + "\n"
-                                                           for r in self.rows.tolist()))
+        return atomic_write(path, self.header() + format_rows(self.rows))
 
     @classmethod
     def from_csv(cls, path: Path) -> "Table":
@@ -67,6 +65,12 @@ class Table:
             raise ValueError(f"{path}: {len(names)} names, {len(units)} units and "
                              f"{rows.shape[1]} values per row do not match")
         return cls(names, units, rows)
+
+
+def format_rows(rows: np.ndarray) -> str:
+    """The CSV lines of ``rows``, each number as its ``repr``: the shortest text that
+    reads back to the same double, so a file compares to its run to 1e-16."""
+    return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
 
 
 def csv_header(names: list[str], units: list[str]) -> str:

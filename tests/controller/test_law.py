@@ -289,6 +289,26 @@ def test_optimiser_matches_brute_force_on_a_small_problem():
     assert optimise_weights(small, np.ones((1, 6)), starts=8).cost <= best * (1 + 1e-9)
 
 
+def test_a_search_kept_by_another_process_is_bitwise_the_search(monkeypatch, tmp_path):
+    from controller_fmu import weights
+    from cosim.cache import SpinUpCache
+    pattern = scenario_pattern(2, 29)
+    fresh = optimise_weights(B0, pattern, starts=3, seed=5)
+    SpinUpCache(tmp_path).save_weights()  # what `cosim run` keeps for the next run
+    monkeypatch.setattr(weights, "_FOUND", {})  # a new process
+    monkeypatch.setattr(weights, "_optimise", lambda *a: pytest.fail("searched again"))
+    SpinUpCache(tmp_path).load_weights()
+    kept = optimise_weights(B0, pattern, starts=3, seed=5)
+    assert kept.W.tobytes() == fresh.W.tobytes() and not kept.W.flags.writeable
+    assert (kept.cost, kept.cost_ones) == (fresh.cost, fresh.cost_ones)
+    # other inputs are another search, and a damaged file is no result at all
+    monkeypatch.setattr(weights, "_FOUND", {})
+    (tmp_path / "weights.json").write_text('{"key": {"W": "x"}, "other": 1')
+    SpinUpCache(tmp_path).load_weights()
+    with pytest.raises(pytest.fail.Exception, match="searched again"):
+        optimise_weights(B0, pattern, starts=3, seed=6)
+
+
 # ----- rate limits -------------------------------------------------------------------------
 def qp_reference(q, W, D, u):
     res = minimize(lambda x: 0.5 * np.sum((x - q) ** 2), np.clip(q, -u, u), jac=lambda x: x - q,

@@ -1,0 +1,86 @@
+"""Independent jobs shared with one forked child process: the figures at the end of
+``cosim run``, which took as long as the run's loop, drawn on both cores.
+
+:func:`split` runs every other job in a child (Linux only: elsewhere, and for fewer than
+two jobs, all run here) and returns every job's result in order. The child inherits the
+imported modules and the data, ignores SIGINT (Ctrl-C is the parent's decision), and
+leaves with ``os._exit`` so that no exit handler of the parent runs twice. If the parent
+is interrupted or fails, it stops the child with SIGTERM, which the child turns into an
+exception, so a file it was writing (cosim.files.replacing) is removed, and waits for it.
+A job that fails in the child fails the call in the parent with the child's reason.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import sys
+from typing import Callable
+
+from . import interrupt
+
+
+def can_fork() -> bool:
+    return sys.platform.startswith("linux") and hasattr(os, "fork")
+
+
+class ChildFailed(RuntimeError):
+    """A job failed in the child; the message is the child's exception."""
+
+
+def fork(child: Callable[[], None]) -> int:
+    """``os.fork``; the child runs ``child()`` and leaves with ``os._exit`` (status 0 if it
+    returned, 1 if it raised), with SIGINT ignored and SIGTERM raising SystemExit. A
+    signal that reaches the parent meanwhile is delivered after the fork, in the parent's
+    own code (:func:`cosim.interrupt.held`). Returns the child's pid."""
+    with interrupt.held():
+        pid = os.fork()
+        if pid == 0:
+            status = 1
+            try:
+                signal.signal(signal.SIGALRM, signal.SIG_IGN)  # the parent's re-checks
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, _terminated)
+                child()
+                status = 0
+            finally:
+                os._exit(status)
+    return pid
+
+
+def split(jobs: list[Callable[[], object]]) -> list[object]:
+    if len(jobs) < 2 or not can_fork():
+        return [job() for job in jobs]
+    mine, theirs = jobs[0::2], jobs[1::2]
+    read_end, write_end = os.pipe()
+
+    def child():
+        os.close(read_end)
+        with open(write_end, "wb") as out:
+            try:
+                out.write(pickle.dumps((True, [job() for job in theirs])))
+            except Exception as exc:
+                out.write(pickle.dumps((False, f"{type(exc).__name__}: {exc}")))
+    pid = fork(child)
+    os.close(write_end)
+    answer = open(read_end, "rb")
+    try:
+        done = [job() for job in mine]
+        data = answer.read()
+    except BaseException:
+        os.kill(pid, signal.SIGTERM)
+        raise
+    finally:
+        answer.close()
+        _, status = os.waitpid(pid, 0)
+    ok, value = pickle.loads(data) if data else (False, f"the child ended ({status})")
+    if not ok:
+        raise ChildFailed(value)
+    results = []
+    for a, b in zip(done, value + [None]):
+        results += [a, b]
+    return results[:len(jobs)]
+
+
+def _terminated(signum, frame):
+    raise SystemExit(1)

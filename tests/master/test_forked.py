@@ -1,0 +1,48 @@
+"""Jobs shared with a forked child (cosim.forked): results in order, the child's failure
+raised with its reason, an interrupted parent leaves no child and no partial file."""
+import os
+import time
+
+import pytest
+
+from cosim.files import partial_of, replacing
+from cosim.forked import ChildFailed, can_fork, split
+
+pytestmark = pytest.mark.skipif(not can_fork(), reason="fork on Linux only")
+
+
+def test_every_job_runs_once_and_the_results_keep_their_order(tmp_path):
+    def job(i):
+        def run():
+            (tmp_path / f"{i}.pid").write_text(str(os.getpid()))
+            return i * i
+        return run
+    assert split([job(i) for i in range(5)]) == [0, 1, 4, 9, 16]
+    pids = {int((tmp_path / f"{i}.pid").read_text()) for i in range(5)}
+    assert os.getpid() in pids and len(pids) == 2  # half of them in a child
+
+
+def test_a_job_that_fails_in_the_child_fails_the_call_with_its_reason():
+    def bad():
+        raise ValueError("no such column 'plant.x'")
+    with pytest.raises(ChildFailed, match="ValueError: no such column 'plant.x'"):
+        split([lambda: 1, bad])
+
+
+def test_an_interrupted_parent_stops_the_child_and_its_partial_file_goes(tmp_path):
+    figure = tmp_path / "wells.png"
+
+    def slow_write():
+        with replacing(figure, keep_suffix=True) as partial:
+            partial.write_text("half")
+            time.sleep(30)
+
+    def interrupted():
+        while not partial_of(figure, keep_suffix=True).exists():
+            time.sleep(0.01)
+        raise KeyboardInterrupt
+    start = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        split([interrupted, slow_write])
+    assert time.perf_counter() - start < 10  # the child did not sleep on
+    assert list(tmp_path.iterdir()) == []
