@@ -121,15 +121,18 @@ class SuperTwistingController(TableSlave):
         self._write(out)
 
     def advance(self, t: float, h: float) -> str | None:
+        with np.errstate(all="ignore"):  # extreme inputs overflow: refused below
+            return self._advance(h)
+
+    def _advance(self, h: float) -> str | None:
         samples = self._samples()
         if isinstance(samples, str):
             return samples
         ctrl = self.controller
-        # the controller replaces its arrays on every step, so references are a snapshot
-        saved = (ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited)
+        saved = ctrl.snapshot()
         out = ctrl.step(h, *samples)
         if not (all_finite(out.Q) and all_finite(ctrl.nu)):
-            ctrl.nu, ctrl.sigma, ctrl.demand, ctrl.limited = saved
+            ctrl.restore(saved)
             return "the command or nu would not be finite"
         self._write(out)
         return None

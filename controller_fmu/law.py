@@ -44,7 +44,7 @@ import numpy as np
 from scipy.linalg import null_space
 
 from .gains import exponents
-from .saturation import Limited, excess, limit_rates
+from .saturation import Limited, RateLimits, excess
 
 RANK_TOL = 1e-10  # relative singular-value floor for "full row rank"
 
@@ -125,6 +125,8 @@ class SuperTwistingLaw:
             self.W_pinv = np.zeros((n, 0))
         self.B0, self.W, self.K1, self.K2, self.l, self.Q_max = B0, W, K1, K2, float(l), Q_max
         self.a1, self.a2 = exponents(self.l)
+        self._minus_K1, self._minus_K2 = -K1, -K2
+        self._limits = None if Q_max is None else RateLimits(W, Q_max)
         for a in (self.B0, self.W, self.K1, self.K2, self.P, self.W_pinv):
             a.flags.writeable = False
 
@@ -142,22 +144,30 @@ class SuperTwistingLaw:
 
     def feedback(self, sigma, nu) -> np.ndarray:
         """-K1 ⌈sigma⌋^a1 + nu: the pressure rate asked of B0 Q."""
-        return -self.K1 * spow(sigma, self.a1) + nu
+        f = self._minus_K1 * spow(sigma, self.a1)
+        f += nu
+        return f
 
     def nu_rate(self, sigma) -> np.ndarray:
         """nu' = -K2 ⌈sigma⌋^a2."""
-        return -self.K2 * spow(sigma, self.a2)
+        return self._minus_K2 * spow(sigma, self.a2)
 
     def unconstrained(self, sigma, nu, D) -> np.ndarray:
         """Q* of eq:Qr (eq:Q when n_r = 0), before any rate limit."""
-        return self.P @ self.feedback(sigma, nu) + self.W_pinv @ np.asarray(D, float).reshape(-1)
+        Q = self.P @ self.feedback(sigma, nu)
+        if self.W.shape[0]:
+            Q += self.W_pinv @ np.asarray(D, float).reshape(-1)
+        return Q
+
+    def limit(self, Q_star: np.ndarray, D) -> Limited:
+        """Q* projected onto the limits when they are on."""
+        if self._limits is None:
+            return Limited(Q_star, False, True)
+        return self._limits(Q_star, np.asarray(D, float).reshape(-1))
 
     def command(self, sigma, nu, D) -> Limited:
-        """The applied command: Q* projected onto the limits when they are on."""
-        Q = self.unconstrained(sigma, nu, D)
-        if self.Q_max is None:
-            return Limited(Q, False, True)
-        return limit_rates(Q, self.W, np.asarray(D, float).reshape(-1), self.Q_max)
+        """The applied command."""
+        return self.limit(self.unconstrained(sigma, nu, D), D)
 
 
 class SampledSuperTwisting:
@@ -170,6 +180,7 @@ class SampledSuperTwisting:
         self.sigma = np.zeros(m)  # held sample
         self.demand = np.zeros(n_r)  # held sample
         self.limited = False  # command at the held sample was limited
+        self._held_excess: float | None = None  # excess(Q*) at the held sample, if limited
 
     def start(self, sigma, D=()) -> Limited:
         """Initialise at t0 from the first sample; nu_0 = 0."""
@@ -179,21 +190,35 @@ class SampledSuperTwisting:
     def step(self, H: float, sigma, D=()) -> Limited:
         """Integrate nu over [t_k, t_k + H) with the held sample, then command from the
         new sample (sigma_k+1, D_k+1)."""
-        nu = self.nu + H * self.law.nu_rate(self.sigma)
+        nu = self.law.nu_rate(self.sigma)
+        nu *= H
+        nu += self.nu
         if self.limited:
             law, Q_max = self.law, self.law.Q_max
-            before = excess(law.unconstrained(self.sigma, self.nu, self.demand), Q_max)
+            before = self._held_excess
+            if before is None:  # after set_state
+                before = excess(law.unconstrained(self.sigma, self.nu, self.demand), Q_max)
             after = excess(law.unconstrained(self.sigma, nu, self.demand), Q_max)
             if after > before:
                 nu = self.nu
         return self._hold(sigma, D, nu)
 
     def _hold(self, sigma, D, nu) -> Limited:
+        """``nu`` is kept as it is: a new array, or the held one (never written in place)."""
         sigma = np.array(sigma, float).reshape(self.law.m)
         D = np.array(D, float).reshape(self.law.n_r)
-        out = self.law.command(sigma, nu, D)
-        self.nu, self.sigma, self.demand, self.limited = np.array(nu, float), sigma, D, out.active
+        Q_star = self.law.unconstrained(sigma, nu, D)
+        out = self.law.limit(Q_star, D)
+        self.nu, self.sigma, self.demand, self.limited = nu, sigma, D, out.active
+        self._held_excess = excess(Q_star, self.law.Q_max) if out.active else None
         return out
+
+    def snapshot(self) -> tuple:
+        """Everything :meth:`step` changes, for :meth:`restore` (a refused step)."""
+        return self.nu, self.sigma, self.demand, self.limited, self._held_excess
+
+    def restore(self, snapshot: tuple) -> None:
+        self.nu, self.sigma, self.demand, self.limited, self._held_excess = snapshot
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {"nu": self.nu.copy(), "sigma": self.sigma.copy(), "demand": self.demand.copy(),
@@ -207,3 +232,4 @@ class SampledSuperTwisting:
         self.sigma = np.array(state["sigma"], float)
         self.demand = np.array(state["demand"], float)
         self.limited = bool(state["limited"])
+        self._held_excess = None

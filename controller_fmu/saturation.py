@@ -44,26 +44,39 @@ def excess(Q: np.ndarray, Q_max: float) -> float:
 
 
 def limit_rates(Q_star: np.ndarray, W: np.ndarray, D: np.ndarray, Q_max: float) -> Limited:
-    Q_star = np.asarray(Q_star, float)
-    if np.all(np.abs(Q_star) <= Q_max):
-        return Limited(Q_star.copy(), False, True)
-    if W.shape[0] == 0:
-        return Limited(np.clip(Q_star, -Q_max, Q_max), True, True)
-    support = W != 0
-    if np.all(support.sum(axis=0) <= 1):  # every well in one row at most: rows separate
-        Q = np.clip(Q_star, -Q_max, Q_max)
-        feasible = True
-        for r in range(W.shape[0]):
-            on = support[r]
-            Q[on], ok = project_on_row(Q_star[on], W[r, on], float(D[r]), Q_max)
-            feasible &= ok
-        return Limited(Q, True, feasible)
-    ls = lsq_linear(W, D, bounds=(-Q_max, Q_max), method="bvls", tol=1e-14)
-    Q0 = np.clip(ls.x, -Q_max, Q_max)
-    scale = np.linalg.norm(W) * Q_max * np.sqrt(W.shape[1]) + np.linalg.norm(D)
-    feasible = bool(np.linalg.norm(W @ Q0 - D) <= 1e-9 * scale)
-    target = D if feasible else W @ Q0
-    return Limited(_project(Q_star, W, target, Q_max, Q0), True, feasible)
+    return RateLimits(W, Q_max)(np.asarray(Q_star, float), np.asarray(D, float))
+
+
+class RateLimits:
+    """:func:`limit_rates` for one W and Q_max, with what depends on them alone worked out
+    once (the law calls it every step)."""
+
+    def __init__(self, W: np.ndarray, Q_max: float):
+        self.W, self.Q_max = np.asarray(W, float), float(Q_max)
+        support = self.W != 0
+        #: every well in one row at most: the rows separate (:func:`project_on_row`)
+        self.rows = [(np.flatnonzero(on), self.W[r, on]) for r, on in enumerate(support)] \
+            if np.all(support.sum(axis=0) <= 1) else None
+
+    def __call__(self, Q_star: np.ndarray, D: np.ndarray) -> Limited:
+        W, Q_max = self.W, self.Q_max
+        if not Q_star.size or np.abs(Q_star).max() <= Q_max:
+            return Limited(Q_star.copy(), False, True)
+        if W.shape[0] == 0:
+            return Limited(np.clip(Q_star, -Q_max, Q_max), True, True)
+        if self.rows is not None:
+            Q = np.clip(Q_star, -Q_max, Q_max)
+            feasible = True
+            for r, (on, w) in enumerate(self.rows):
+                Q[on], ok = project_on_row(Q_star[on], w, float(D[r]), Q_max)
+                feasible &= ok
+            return Limited(Q, True, feasible)
+        ls = lsq_linear(W, D, bounds=(-Q_max, Q_max), method="bvls", tol=1e-14)
+        Q0 = np.clip(ls.x, -Q_max, Q_max)
+        scale = np.linalg.norm(W) * Q_max * np.sqrt(W.shape[1]) + np.linalg.norm(D)
+        feasible = bool(np.linalg.norm(W @ Q0 - D) <= 1e-9 * scale)
+        target = D if feasible else W @ Q0
+        return Limited(_project(Q_star, W, target, Q_max, Q0), True, feasible)
 
 
 def project_on_row(q: np.ndarray, w: np.ndarray, d: float, u: float) -> tuple[np.ndarray, bool]:

@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmi_facade.variables import index_of
+
 from . import connections as wiring
 from .fmu_instance import FmuInstance, RealGroup
 from .observers import Dispatch
@@ -99,8 +101,8 @@ class Master:
             own = [(inputs[name].index(wiring.split(e)[1]), k)
                    for k, e in enumerate(self.external) if wiring.split(e)[0] == name]
             if own:
-                self.ports[name].external = (np.array([d for d, _ in own]),
-                                             np.array([k for _, k in own]))
+                self.ports[name].external = (index_of([d for d, _ in own]),
+                                             index_of([k for _, k in own]))
 
     @property
     def columns(self) -> list[str]:
@@ -253,4 +255,4 @@ def _merge(sources):
         g = groups.setdefault(id(src), ([], src, []))
         g[0].extend(dst.tolist())
         g[2].extend(idx.tolist())
-    return [(np.array(d), s, np.array(i)) for d, s, i in groups.values()]
+    return [(index_of(d), s, index_of(i)) for d, s, i in groups.values()]

@@ -151,7 +151,10 @@ class TableSlave(Fmi2Slave):
     @abstractmethod
     def advance(self, t: float, h: float) -> str | None:
         """Advance from ``t`` by ``h``; return None on success or a message on refusal
-        (the state must then be unchanged). Write the outputs into ``self.values``."""
+        (the state must then be unchanged). Write the outputs into ``self.values``.
+        Silence numpy's floating-point warnings where they can arise (np.errstate, once:
+        it costs 3 us): the result is checked for finiteness, and a warning would only
+        print to the host's stderr."""
 
     @abstractmethod
     def model_arrays(self) -> dict[str, np.ndarray]:
@@ -257,10 +260,7 @@ class TableSlave(Fmi2Slave):
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
             self._fail(f"fmi2DoStep: step starts at t = {current_time} s but the FMU is at "
                        f"t = {self.time} s; the state is unchanged")
-        # The result is checked for finiteness; numpy's overflow warnings would only
-        # print to the host's stderr.
-        with np.errstate(all="ignore"):
-            problem = self.advance(float(current_time), float(step_size))
+        problem = self.advance(float(current_time), float(step_size))
         if problem:
             return self._refuse(problem)
         self.time = float(current_time) + float(step_size)

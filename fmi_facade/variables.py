@@ -125,12 +125,17 @@ class VariableTable:
         return out
 
     def index_of(self, vrs) -> slice | np.ndarray:
-        """An index into the values for these references: a slice when they are
-        consecutive (a view, and no index array to convert on every step)."""
-        vrs = [int(v) for v in vrs]
-        if vrs and vrs == list(range(vrs[0], vrs[0] + len(vrs))):
-            return slice(vrs[0], vrs[0] + len(vrs))
-        return np.array(vrs, dtype=np.intp)
+        """An index into the values for these references (:func:`index_of`)."""
+        return index_of(vrs)
 
     def start_values(self) -> list[float]:
         return [0.0 if v.start is None else float(v.start) for v in self.rows]
+
+
+def index_of(positions) -> slice | np.ndarray:
+    """An index for these positions: a slice when they are consecutive (a view, and no
+    index array to convert on every step), else an index array."""
+    positions = [int(v) for v in positions]
+    if positions and positions == list(range(positions[0], positions[0] + len(positions))):
+        return slice(positions[0], positions[0] + len(positions))
+    return np.array(positions, dtype=np.intp)

@@ -10,7 +10,7 @@ How the solve is done depends on the mesh size (:data:`DENSE_MAX_NODES`):
   * small meshes (level 0): the step as a dense affine map,
     u_new = P u + dt G Q with P = A^-1 M and G = A^-1 S, A = M + dt c K. One matrix-vector
     product replaces a sparse triangular solve and the sparse M u (measured in
-    ``benchmarks/plant_step_cost.py``), and G Q is formed once per communication step;
+    ``benchmarks/plant_step_cost.py``), and (dt G) Q is formed once per communication step;
   * larger meshes: a sparse LU of A (SuperLU), with M, S as CSR matrices, so no dense
     N x n_wells product and no threaded BLAS call scales with the mesh.
 
@@ -32,22 +32,24 @@ DENSE_MAX_NODES = 500
 
 
 class _Dense:
-    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: np.ndarray):
+    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: np.ndarray, dt: float):
         n = M.shape[0]
         # one dense LAPACK solve for [A^-1 M, A^-1 S]: a few ms at these sizes, where
         # SuperLU with many right-hand sides took 0.1 s
         PG = np.linalg.solve(A.toarray(), np.hstack([M.toarray(), np.asarray(S)]))
-        self.P, self.G = np.ascontiguousarray(PG[:, :n]), np.ascontiguousarray(PG[:, n:])
+        self.P, self.G_dt = np.ascontiguousarray(PG[:, :n]), np.ascontiguousarray(dt * PG[:, n:])
 
     def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:
-        return dt * (self.G @ Q)
+        return self.G_dt @ Q
 
     def step(self, u: np.ndarray, forcing: np.ndarray) -> np.ndarray:
-        return self.P @ u + forcing
+        u_new = self.P @ u
+        u_new += forcing
+        return u_new
 
 
 class _Sparse:
-    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: sp.csr_matrix):
+    def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: sp.csr_matrix, dt: float):
         # A is symmetric positive definite: a symmetric ordering and no pivoting give
         # less fill than SuperLU's default (at level 4, 6.1e6 against 7.7e6 entries in
         # L + U, and a solve 0.7 times as long, measured here)
@@ -77,7 +79,7 @@ class ImplicitDiffusion:
         f = self._factors.get(dt)
         if f is None:
             A = self.M + (dt * self.c) * self.K
-            f = (_Dense if self.dense else _Sparse)(A, self.M, self.S)
+            f = (_Dense if self.dense else _Sparse)(A, self.M, self.S, dt)
             self._factors[dt] = f
             if len(self._factors) > CACHE_SIZE:
                 self._factors.popitem(last=False)

@@ -157,6 +157,7 @@ class ReservoirPlant(TableSlave):
         self.values[self._out_vrs] = self.model.outputs()
 
     def advance(self, t: float, h: float) -> str | None:
+        # (numpy's warnings: the model silences its own)
         n, _ = self.model.substeps(h)
         if n > MAX_SUBSTEPS:
             return (f"a step of {h:.6g} s needs {n:.3g} sub-steps of max_step = "

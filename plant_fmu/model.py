@@ -74,23 +74,21 @@ class ReservoirModel:
             density = replace(d, width_km=d.width_km * params.density_width_scale)(
                 self.disc.mesh.mesh.p.T / 1e3)
         self.gamma1 = params.gamma1_max * density
-        # the outputs but the events are one product with the stacked [u; R], in the
-        # FMU's order: y_u = w_i . u, y_R = w_R . R, u_mean, R_mean
-        w, mean, zero = self.disc.region_weights, self.disc.mean_weights, \
-            np.zeros(self.disc.n_nodes)
-        m_u = geometry.n_pressure_regions
-        rows = [np.concatenate([wi, zero]) for wi in w[:m_u]] + [
-            np.concatenate([zero, w[m_u]]), np.concatenate([mean, zero]),
-            np.concatenate([zero, mean])]
-        self._of_uR = np.array(rows)
-        # [w_mean; (A_i / A) w_i]: R_mean and every region's share of it, in one product
-        # per sub-step
-        self._event_weights = np.vstack([
-            self.disc.mean_weights,
-            self.disc.region_weights * (self.disc.region_area / self.disc.area)[:, None]])
+        # The outputs are two products a step: one with u, one with R. Rows on u: y_u
+        # (w_i . u), then u_mean. Rows on R: R_mean, each region's share of it
+        # (A_i / A) w_i . R (integrated into the events), then y_R = w_R . R.
+        d, m_u = self.disc, geometry.n_pressure_regions
+        self._of_u = np.vstack([d.region_weights[:m_u], d.mean_weights])
+        self._of_R = np.vstack([d.mean_weights,
+                                d.region_weights * (d.region_area / d.area)[:, None],
+                                d.region_weights[m_u]])
         if not self.diffusion.dense:  # no dense product that grows with the mesh
-            self._of_uR = sp.csr_matrix(self._of_uR)
-            self._event_weights = sp.csr_matrix(self._event_weights)
+            self._of_u, self._of_R = sp.csr_matrix(self._of_u), sp.csr_matrix(self._of_R)
+        self._scratch = np.empty(d.n_nodes)  # the step's work arrays (never in a state)
+        self._minus_g = np.empty(d.n_nodes)
+        self._substeps: dict[float, tuple[int, float]] = {}
+        #: the R whose rates (``_of_R @ R``) are ``_rates``: the last step's, reused
+        self._rates_of, self._rates = None, None
         self.m_u = geometry.n_pressure_regions
         self.state = self.initial_state()
 
@@ -120,25 +118,32 @@ class ReservoirModel:
                           events=0.0)
 
     def substeps(self, H: float) -> tuple[int, float]:
-        # The tolerance keeps H = k * max_step from taking k + 1 steps through round-off.
-        ratio = H / self.params.max_step * (1 - 1e-12)
-        n = max(1, math.ceil(ratio)) if ratio < 2**62 else 2**62  # no overflow on huge H
-        return n, H / n
+        """(n, dt): the number of equal sub-steps of a step H, and their length."""
+        found = self._substeps.get(H)
+        if found is None:
+            # The tolerance keeps H = k * max_step from taking k + 1 steps through round-off.
+            ratio = H / self.params.max_step * (1 - 1e-12)
+            n = max(1, math.ceil(ratio)) if ratio < 2**62 else 2**62  # no overflow on huge H
+            found = (n, H / n)
+            if len(self._substeps) > 64:  # a host that never repeats a step size
+                self._substeps.clear()
+            self._substeps[H] = found
+        return found
 
     def advance(self, state: PlantState, Q: np.ndarray, H: float) -> PlantState:
         """The state after H seconds with the well fluxes Q [m^3/s] held constant."""
         if H < NEGLIGIBLE_STEP:
             return state
-        return self._advance(state, Q, H)[0]
+        return self._advance(state, np.asarray(Q, float), H)[0]
 
     def _advance(self, state: PlantState, Q: np.ndarray, H: float):
         # floating-point warnings off once per step: non-finite results are refused by
         # the caller, and saturation is by design (plant_fmu.seismicity)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            new, out = self._sub_steps(state, Q, H, exact_at_zero=False)
-            if not math.isfinite(out[self.m_u + 2]):  # maybe g = 0 at a node: see seismicity
-                new, out = self._sub_steps(state, Q, H, exact_at_zero=True)
-        return new, out
+            done = self._sub_steps(state, Q, H, exact_at_zero=False)
+            if not math.isfinite(done[1][self.m_u + 2]):  # maybe g = 0 at a node: seismicity
+                done = self._sub_steps(state, Q, H, exact_at_zero=True)
+        return done
 
     def _sub_steps(self, state: PlantState, Q: np.ndarray, H: float, exact_at_zero: bool):
         p = self.params
@@ -146,23 +151,26 @@ class ReservoirModel:
         stepper = self.diffusion.stepper(dt)
         forcing = stepper.forcing(Q, dt)
         u, R = state.u, state.R
-        weights = self._event_weights
-        # [events, events of each region], integrated with the trapezoidal rule
-        counted = np.empty(weights.shape[0])
+        rates = self._rates if self._rates_of is R else self._of_R @ R
+        # [events, events of each region, (y_R: not counted)], by the trapezoidal rule
+        counted = np.zeros(len(rates))
         counted[0] = state.events
-        counted[1:] = 0.0 if state.events_region is None else state.events_region
-        rates = weights @ R
-        # g = alpha dt = gamma2 R* dt - gamma1 (u_new - u): the rate u_t times dt, exactly
+        if state.events_region is not None:
+            counted[1:-1] = state.events_region
+        # -g = -alpha dt = gamma1 (u_new - u) - gamma2 R* dt: the rate u_t times dt, exactly
         drive_dt, gamma2_dt, half_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt, 0.5 * dt
+        minus_g = self._minus_g
         for _ in range(n):
             u_new = stepper.step(u, forcing)
-            R = logistic_update(R, drive_dt - self.gamma1 * (u_new - u), gamma2_dt,
-                                exact_at_zero)
-            rates_new = weights @ R
+            np.subtract(u_new, u, out=minus_g)
+            minus_g *= self.gamma1
+            minus_g -= drive_dt
+            R = logistic_update(R, minus_g, gamma2_dt, exact_at_zero, self._scratch)
+            rates_new = self._of_R @ R
             counted += half_dt * (rates + rates_new)
             u, rates = u_new, rates_new
-        new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:])
-        return new, self._outputs_of(new)
+        new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:-1])
+        return new, self._assemble(u, rates, counted), rates
 
     def step(self, Q: np.ndarray, H: float) -> bool:
         """Advance the model's own state; False (state untouched) if it would not be finite.
@@ -170,12 +178,13 @@ class ReservoirModel:
         a non-finite node makes them non-finite."""
         if float(H) < NEGLIGIBLE_STEP:
             return True
-        new, out = self._advance(self._state, np.asarray(Q, float), float(H))
+        new, out, rates = self._advance(self._state, np.asarray(Q, float), float(H))
         i = self.m_u + 1
         if not (math.isfinite(out[i]) and math.isfinite(out[i + 1]) and
                 math.isfinite(out[i + 2])):
             return False
         self._state, self._outputs = new, out
+        self._rates_of, self._rates = new.R, rates
         return True
 
     # ----- outputs (eq:output) -------------------------------------------------------------
@@ -198,7 +207,7 @@ class ReservoirModel:
 
     @property
     def n_event_regions(self) -> int:
-        return self._event_weights.shape[0] - 1
+        return self._of_R.shape[0] - 2
 
     def output_names(self) -> list[str]:
         """The names of :meth:`outputs`, as the FMU declares them."""
@@ -218,9 +227,18 @@ class ReservoirModel:
         return self._outputs.copy() if state is None else self._outputs_of(state)
 
     def _outputs_of(self, s: PlantState) -> np.ndarray:
-        n = self._of_uR.shape[0]
-        out = np.empty(n + 1 + self.n_event_regions)
-        out[:n] = self._of_uR @ np.concatenate((s.u, s.R))
-        out[n] = s.events
-        out[n + 1:] = 0.0 if s.events_region is None else s.events_region
+        counted = np.zeros(self._of_R.shape[0])
+        counted[0] = s.events
+        if s.events_region is not None:
+            counted[1:-1] = s.events_region
+        return self._assemble(s.u, self._of_R @ s.R, counted)
+
+    def _assemble(self, u: np.ndarray, rates: np.ndarray, counted: np.ndarray) -> np.ndarray:
+        """The outputs from u, the rates on R and the counted events (see __init__)."""
+        m_u = self.m_u
+        out = np.empty(m_u + 4 + self.n_event_regions)
+        of_u = self._of_u @ u
+        out[:m_u] = of_u[:m_u]
+        out[m_u], out[m_u + 1], out[m_u + 2] = rates[-1], of_u[m_u], rates[0]
+        out[m_u + 3:] = counted[:-1]
         return out

@@ -25,16 +25,17 @@ TINY = np.finfo(float).tiny
 
 def logistic_step(R0: np.ndarray, alpha: np.ndarray, gamma2: float, dt: float) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return logistic_update(R0, alpha * dt, gamma2 * dt, exact_at_zero=True)
+        return logistic_update(R0, -(alpha * dt), gamma2 * dt, exact_at_zero=True)
 
 
-def logistic_update(R0: np.ndarray, g: np.ndarray, gamma2_dt: float,
-                    exact_at_zero: bool = False) -> np.ndarray:
-    """:func:`logistic_step` with g = alpha dt and gamma2 dt given (the plant forms g
-    without dividing the pressure change by dt and multiplying it back). The caller
-    silences numpy's floating-point warnings (overflow saturates, see above)."""
-    minus_g = np.negative(g)
-    em1 = np.expm1(minus_g)  # e^{-g} - 1, exact near g = 0
+def logistic_update(R0: np.ndarray, minus_g: np.ndarray, gamma2_dt: float,
+                    exact_at_zero: bool = False, scratch: np.ndarray | None = None
+                    ) -> np.ndarray:
+    """:func:`logistic_step` with -g = -alpha dt and gamma2 dt given (the plant forms -g
+    from the pressure change, without dividing it by dt and multiplying it back). A new
+    array; ``scratch`` (like R0, its contents lost) saves one. The caller silences
+    numpy's floating-point warnings (overflow saturates, see above)."""
+    em1 = np.expm1(minus_g, out=scratch)  # e^{-g} - 1, exact near g = 0
     denominator = R0 * gamma2_dt
     denominator *= em1
     denominator /= minus_g  # gamma2 dt R0 (1 - e^{-g}) / g

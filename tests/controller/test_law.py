@@ -380,6 +380,34 @@ def _pushed_loop(Q_max, days=800, push_days=200):
     return np.array(nus), active, np.array(band)
 
 
+def test_a_limited_controller_restored_from_its_state_continues_bitwise():
+    """The anti-windup test needs the excess at the held sample, which the controller
+    keeps from its last command; a controller given only get_state() must find the same."""
+    def law():
+        return SuperTwistingLaw(B0, SI["K1"], SI["K2"], -1.0, W1, 0.4)
+    ctrl, sigma = SampledSuperTwisting(law()), np.zeros(6)
+    out = ctrl.start(sigma, [-1.0])
+    # the twin has a life of its own before (another push): nothing of it may remain
+    twin, other = SampledSuperTwisting(law()), np.zeros(6)
+    other_out = twin.start(other, [-1.0])
+    runs = {"kept": [], "restored": []}
+    for k in range(120):
+        sigma = sigma + DAY * (B0 @ out.Q + 0.05)
+        if k < 60:
+            other = other + DAY * (B0 @ other_out.Q + 0.2)
+            other_out = twin.step(DAY, other, [-1.0])
+        if k == 60:
+            assert ctrl.limited and twin.limited  # taken while the limit is pushed
+            twin.set_state(ctrl.get_state())
+        out = ctrl.step(DAY, sigma, [-1.0])
+        runs["kept"].append((out.Q, ctrl.nu))
+        if k >= 60:
+            twin_out = twin.step(DAY, sigma, [-1.0])
+            runs["restored"].append((twin_out.Q, twin.nu))
+    for (Q, nu), (Q_twin, nu_twin) in zip(runs["kept"][60:], runs["restored"]):
+        assert Q.tobytes() == Q_twin.tobytes() and nu.tobytes() == nu_twin.tobytes()
+
+
 def test_anti_windup_freezes_nu_while_the_limit_is_pushed():
     """A perturbation the limited wells cannot reject for 200 days, then none: nu stays
     put while the limit is pushed (no wind-up), W Q = D and |Q| <= Q_max hold throughout,
