@@ -67,17 +67,19 @@ def whole_run(fmus: Path, repeat: int) -> None:
                "--out", tmp]
         subprocess.run(cmd, check=True, capture_output=True)  # builds, fills the cache
 
-        def once():
+        def once(*extra):
             t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
+            subprocess.run(cmd + list(extra), check=True, capture_output=True)
             return time.perf_counter() - t
-        walls = [once() for _ in range(repeat)]
+        pairs = [(once(), once("--no-plots")) for _ in range(repeat)]  # interleaved
         s = json.loads((Path(tmp) / "summary.json").read_text())
+    walls = [p[0] for p in pairs]
     print(f"1. cosim run scenario-1 (31 y, H = 1 d, FMUs built, cache warm): median "
-          f"{statistics.median(walls):.2f} s of {repeat} (min {min(walls):.2f})")
-    print(f"   last run's phases: loop {s['wall_time_loop_s']:.2f} s, spin-up "
-          f"{s['wall_time_spin_up_s']:.2f} s (0 on a cache hit); the rest is start-up, "
-          f"results.csv and the plots")
+          f"{statistics.median(walls):.2f} s of {repeat} (min {min(walls):.2f}); with "
+          f"--no-plots {statistics.median(p[1] for p in pairs):.2f} s")
+    print(f"   last run's phases: loop {s['wall_time_loop_s']:.2f} s (results.csv written "
+          f"beside it), spin-up {s['wall_time_spin_up_s']:.2f} s (0 on a cache hit); the "
+          f"rest is start-up (imports, the FMUs) and the plots")
 
 
 def step_costs(fmus: Path, repeat: int) -> None:

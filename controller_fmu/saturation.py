@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 
 @dataclass(frozen=True)
@@ -71,6 +70,8 @@ class RateLimits:
                 Q[on], ok = project_on_row(Q_star[on], w, float(D[r]), Q_max)
                 feasible &= ok
             return Limited(Q, True, feasible)
+        from scipy.optimize import lsq_linear  # here: 0.1 s of import that rows that
+        # separate (every scenario of ours) never need
         ls = lsq_linear(W, D, bounds=(-Q_max, Q_max), method="bvls", tol=1e-14)
         Q0 = np.clip(ls.x, -Q_max, Q_max)
         scale = np.linalg.norm(W) * Q_max * np.sqrt(W.shape[1]) + np.linalg.norm(D)

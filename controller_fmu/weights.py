@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.linalg import null_space
-from scipy.optimize import minimize
 
 LOWER, UPPER = 0.8, 1.2
 SCENARIO2_SPLIT = 14  # the first 14 wells extract, the rest inject (section 4.3)
@@ -113,6 +112,7 @@ def remember(known: dict[str, dict]) -> None:
 
 
 def _optimise(B0: np.ndarray, pattern: np.ndarray, starts: int, seed: int) -> OptimisedWeights:
+    from scipy.optimize import minimize  # here: a run whose W is kept never imports it
     mask = pattern != 0
     scale = np.abs(B0).max()  # J scales with 1/B0: keep the search well conditioned
     Bn = B0 / scale

@@ -66,11 +66,20 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, dispatch
         D = ext[d0: d0 + n_r]
         return controller.start(sigma, D) if first else controller.step(H, sigma, D)
 
+    # the row: time, y, then the controller's Q, sigma, nu, demand residual, then external
+    n_y, n, m = len(model.output_names()), law.n, law.m
+    at = np.cumsum([1, n_y, n, m, m, N_R_MAX])
+    y_, Q_, sigma_, nu_, residual_, external_ = (slice(a, b) for a, b in zip(
+        at, [*at[1:], at[-1] + external.shape[1]]))
+    residual_rows = slice(at[4], at[4] + n_r)
+
     def record(k, y, out):
-        residual = np.zeros(N_R_MAX)
-        residual[:n_r] = law.W @ out.Q - controller.demand
-        dispatch.row()[:] = np.concatenate([[k * H], y, out.Q, controller.sigma, controller.nu,
-                                            residual, external[k]])
+        row = dispatch.row()
+        row[0] = k * H
+        row[y_], row[Q_], row[sigma_], row[nu_] = y, out.Q, controller.sigma, controller.nu
+        row[residual_] = 0.0  # unused rows report 0
+        row[residual_rows] = law.W @ out.Q - controller.demand
+        row[external_] = external[k]
         dispatch.emit(k, t0 + k * H)
         if on_step:
             on_step(k, model, controller)
