@@ -1,0 +1,70 @@
+"""The whole ``cosim run scenario-1`` of this tree against the same command at another
+commit, in interleaved pairs: on a machine whose speed drifts by 2x within an hour, only
+runs taken side by side compare.
+
+    python benchmarks/run_against.py COMMIT [--repeat 6]
+
+The other commit is checked out in a temporary git worktree and run from there (its own
+code first on the path, its own FMUs, built once before the timing); both runs use the
+user's spin-up cache, warmed by one run each first. Prints each pair, the medians and the
+median of the pair ratios (this tree / the other).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent.parent
+
+
+def _command(tree: Path, out: Path) -> tuple[list[str], dict]:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    return [sys.executable, "-m", "cosim.cli", "run", "--quiet", "--fmus", str(tree / "fmus"),
+            "--out", str(out)], env
+
+
+def _timed(tree: Path, out: Path) -> float:
+    cmd, env = _command(tree, out)
+    t = time.perf_counter()
+    subprocess.run(cmd, cwd=tree, env=env, check=True, capture_output=True)
+    return time.perf_counter() - t
+
+
+def main(argv=None) -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("commit")
+    a.add_argument("--repeat", type=int, default=6)
+    args = a.parse_args(argv)
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True, cwd=HERE).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        other = Path(tmp) / "other"
+        subprocess.run(["git", "worktree", "add", "--detach", "-f", str(other), args.commit],
+                       check=True, capture_output=True, cwd=HERE)
+        try:
+            trees = {"this": HERE, "other": other}
+            outs = {name: Path(tmp) / f"out-{name}" for name in trees}
+            for name, tree in trees.items():  # build the FMUs, fill the caches
+                _timed(tree, outs[name])
+            pairs = [(_timed(HERE, outs["this"]), _timed(other, outs["other"]))
+                     for _ in range(args.repeat)]
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(other)],
+                           capture_output=True, cwd=HERE)
+    print(f"cosim run scenario-1, whole process, FMUs built, caches warm; {head} (this tree) "
+          f"against {args.commit}, {len(pairs)} interleaved pairs:")
+    for this, that in pairs:
+        print(f"   {this:6.2f} s against {that:6.2f} s   ratio {this / that:.2f}")
+    print(f"   medians {statistics.median(p[0] for p in pairs):.2f} s against "
+          f"{statistics.median(p[1] for p in pairs):.2f} s; median ratio "
+          f"{statistics.median(p[0] / p[1] for p in pairs):.2f}")
+
+
+if __name__ == "__main__":
+    main()
