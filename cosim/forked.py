@@ -1,8 +1,8 @@
 """Independent jobs shared with one forked child process: the figures at the end of
 ``cosim run``, which took as long as the run's loop, drawn on both cores.
 
-:func:`split` runs every other job in a child (Linux only: elsewhere, and for fewer than
-two jobs, all run here) and returns every job's result in order. The child inherits the
+:func:`split` runs every other job in a child (Linux only: elsewhere, for fewer than two
+jobs, or when the system refuses a process, all run here) and returns every job's result in order. The child inherits the
 imported modules and the data, ignores SIGINT (Ctrl-C is the parent's decision), and
 leaves with ``os._exit`` so that no exit handler of the parent runs twice. If the parent
 is interrupted or fails, it stops the child with SIGTERM, which the child turns into an
@@ -61,7 +61,12 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
                 out.write(pickle.dumps((True, [job() for job in theirs])))
             except Exception as exc:
                 out.write(pickle.dumps((False, f"{type(exc).__name__}: {exc}")))
-    pid = fork(child)
+    try:
+        pid = fork(child)
+    except OSError:  # no process to spare: all of them here
+        os.close(read_end)
+        os.close(write_end)
+        return [job() for job in jobs]
     os.close(write_end)
     answer = open(read_end, "rb")
     try:

@@ -185,8 +185,14 @@ class CsvObserver(Observer):
             file = open(self.partial, "rb+")
             file.truncate(self.resume_at)
             file.seek(self.resume_at)
-        kind = row_writer.ForkedWriter if self.background else row_writer.InlineWriter
-        self.writer = kind(file, len(run.columns))
+        self.writer = None
+        if self.background:
+            try:
+                self.writer = row_writer.ForkedWriter(file, len(run.columns))
+            except OSError:  # fork refused (a process limit): the same bytes, from here
+                pass
+        if self.writer is None:
+            self.writer = row_writer.InlineWriter(file, len(run.columns))
 
     def on_block(self, k0: int, rows: np.ndarray) -> None:
         k = np.arange(k0, k0 + len(rows))

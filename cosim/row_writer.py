@@ -70,7 +70,12 @@ class ForkedWriter:
             os.close(rows_w)
             os.close(answers_r)
             _child(file.fileno(), rows_r, answers_w, n_columns)
-        pid = fork(child)
+        try:
+            pid = fork(child)
+        except OSError:  # no process to spare: the caller writes inline instead
+            for fd in (rows_r, rows_w, answers_r, answers_w):
+                os.close(fd)
+            raise
         os.close(rows_r)
         os.close(answers_w)
         file.close()  # the child writes it from now on

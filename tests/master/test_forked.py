@@ -3,6 +3,7 @@ raised with its reason, an interrupted parent leaves no child and no partial fil
 import os
 import time
 
+import numpy as np
 import pytest
 
 from cosim.files import partial_of, replacing
@@ -46,3 +47,18 @@ def test_an_interrupted_parent_stops_the_child_and_its_partial_file_goes(tmp_pat
         split([interrupted, slow_write])
     assert time.perf_counter() - start < 10  # the child did not sleep on
     assert list(tmp_path.iterdir()) == []
+
+
+def test_without_a_process_to_spare_every_job_runs_here(monkeypatch, tmp_path):
+    from cosim import forked
+    from cosim.observers import CsvObserver, RunInfo
+
+    def refused():
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+    monkeypatch.setattr(forked.os, "fork", refused)
+    assert split([os.getpid, os.getpid]) == [os.getpid()] * 2
+    csv = CsvObserver(tmp_path / "results.csv", background=True)
+    csv.on_start(RunInfo(["time", "x"], ["s", "1"], 0.0, 1, 1.0))
+    csv.on_block(0, np.array([[0.0, 1.5], [1.0, 2.5]]))
+    csv.on_end(True)
+    assert (tmp_path / "results.csv").read_text().endswith("0.0,1.5\n1.0,2.5\n")
