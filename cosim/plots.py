@@ -69,11 +69,7 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     if processes < 2:
         return [job() for job in jobs]
     _pyplot()  # imported once, before the fork
-    # split() gives every other job to the child: in this order both processes get about
-    # the same work (wells.png costs most)
-    balanced = (0, 1, 3, 2)
-    drawn = split([jobs[i] for i in balanced])
-    return [drawn[balanced.index(i)] for i in range(len(jobs))]
+    return split(jobs)  # every other figure in the child: about half of the work each
 
 
 class _View:
@@ -132,15 +128,23 @@ def _wells(out_dir, data, year, name, regions=None) -> Path:
     fig, (ax_q, ax_d) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     wells = data.matching("controller.Q")
     Q = np.column_stack([data[w] for w in wells])
+    from matplotlib.collections import LineCollection
+
+    def draw(columns, colour, label):
+        # one collection a region: the figure in 0.41 s, where a line per well took
+        # 0.59-0.77 s here
+        if columns.size:
+            ax_q.add_collection(LineCollection(
+                [np.column_stack([year, Q[:, j]]) for j in columns], colors=colour,
+                linewidths=0.6, label=f"{label} ({columns.size} wells)"))
     for i, region in enumerate(regions.names):
-        mine = np.flatnonzero(region_of == i)
-        for n, j in enumerate(mine):
-            ax_q.plot(year, Q[:, j], lw=0.6, color=colours[i % len(colours)],
-                      label=f"{region} ({len(mine)} wells)" if n == 0 else None)
-    free = np.flatnonzero(region_of < 0)
-    for n, j in enumerate(free):
-        ax_q.plot(year, Q[:, j], lw=0.6, color="0.6",
-                  label=f"free, in no output region ({len(free)} wells)" if n == 0 else None)
+        draw(np.flatnonzero(region_of == i), colours[i % len(colours)], region)
+    draw(np.flatnonzero(region_of < 0), "0.6", "free, in no output region")
+    # the curves again, every 8th point, as lines that are not drawn: the legend's "best"
+    # place looks at lines only (it would cover the collections), and its search costs
+    # with every point it looks at
+    ax_q.plot(year[::8], Q[::8], visible=False)
+    ax_q.autoscale_view()
     ax_q.set_ylabel("well rate Q_j [m³/s] (> 0 injects)")
     ax_q.set_title(f"{name}: {len(wells)} well rates, by the region each lies in")
     ax_q.legend(ncol=3, fontsize=8)
