@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from fmi_facade.slave import TableSlave, all_finite
-from reservoir.regions import N_R_MAX, output_regions
+from reservoir.regions import output_regions
 
 from .configure import build_law
 from .law import SampledSuperTwisting, stacked_tracking_errors
@@ -60,6 +60,7 @@ class SuperTwistingController(TableSlave):
         groups = {name: t.vrs(name) for name in
                   ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}
         # slices where the references are consecutive: views, no index arrays per step
+        self._groups = groups
         self._vr = {name: t.index_of(vrs) for name, vrs in groups.items()}
         self._parameter_vrs = np.array([i for i, v in enumerate(t.rows)
                                         if v.causality == "parameter"])
@@ -84,6 +85,10 @@ class SuperTwistingController(TableSlave):
                         self.regions)
         self.controller = SampledSuperTwisting(law)
         self._gamma10, self._R0star = self._p("gamma10"), self._p("R0star")
+        # the demand rows in use; the others' residuals report 0
+        self._D_used = self.TABLE.index_of(self._groups["D"][:law.n_r])
+        self._residual_used = self.TABLE.index_of(self._groups["demand_residual"][:law.n_r])
+        self.values[self._vr["demand_residual"]] = 0.0
         self._built_for = key
 
     # ----- inputs and outputs ---------------------------------------------------------------
@@ -96,19 +101,16 @@ class SuperTwistingController(TableSlave):
                 bad = np.flatnonzero(~np.isfinite(vals))
                 if bad.size:
                     return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
-        vr = self._vr
         sigma = stacked_tracking_errors(v[self._measured], v[self._references], self._gamma10,
                                         self._R0star)
-        return sigma, v[vr["D"]][: self.controller.law.n_r]
+        return sigma, v[self._D_used]
 
     def _write(self, out) -> None:
         ctrl, v, vr = self.controller, self.values, self._vr
         v[vr["Q"]] = out.Q
         v[vr["sigma"]] = ctrl.sigma
         v[vr["nu"]] = ctrl.nu
-        residual = np.zeros(N_R_MAX)  # unused rows report 0
-        residual[: ctrl.law.n_r] = ctrl.law.W @ out.Q - ctrl.demand
-        v[vr["demand_residual"]] = residual
+        v[self._residual_used] = ctrl.law.W @ out.Q - ctrl.demand
         v[self._limit_vr] = float(out.active)
 
     def initial_outputs(self) -> None:

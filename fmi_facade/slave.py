@@ -251,7 +251,7 @@ class TableSlave(Fmi2Slave):
 
     @_entry(_false)
     def do_step(self, current_time, step_size):
-        if self.phase != "step":
+        if self._phase != "step":
             reason = f": {self.error}" if self.phase == "error" else ""
             self._fail(f"fmi2DoStep is not allowed in the {self.phase} state{reason}")
         if not (math.isfinite(step_size) and step_size > 0):
