@@ -49,7 +49,7 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
              checkpoint_every: float | None = None, cache=None) -> Result:
     out = Path(out)
     csv = CsvObserver(out / "results.csv", scenario.record_every,
-                      keep_partial=bool(checkpoint_every), background=True)
+                      keep_partial=bool(checkpoint_every), background=True, publish=False)
     extra = []
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
@@ -62,6 +62,7 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
     result = simulate(scenario, fmus=fmus, build=build, observers=[csv, *extra, *observers],
                       cache=cache)
     result.save(out, results=False)
+    csv.publish()  # last: a folder with results.csv has its summary (even after a SIGKILL)
     return result
 
 
@@ -102,13 +103,14 @@ def resume(out: Path, observers=()) -> Result:
         raise checkpoint.CheckpointError(f"{out}: results.csv.partial is missing")
     meta, states, arrays = loaded
     csv = CsvObserver(out / "results.csv", scenario.record_every, resume_at=meta["csv_bytes"],
-                      keep_partial=True, background=True)
+                      keep_partial=True, background=True, publish=False)
     point = Resume(meta["k"], states, (meta["metrics"], arrays), meta["outputs_t0"],
                    meta["spin_wall"], Table.from_csv(out / "baseline.csv"))
     result = run_closed_loop(scenario, fmus=fmu_dir, build=False, resume=point,
                              observers=[csv, checkpoint.Checkpointer(out, every, csv),
                                         *observers])
     result.save(out, results=False)
+    csv.publish()
     return Result.load(out)
 
 

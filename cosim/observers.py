@@ -165,7 +165,7 @@ class CsvObserver(Observer):
     unfinished run (a checkpointed run resumes from it)."""
 
     def __init__(self, path: Path, every: int = 1, resume_at: int | None = None,
-                 keep_partial: bool = False, background: bool = False):
+                 keep_partial: bool = False, background: bool = False, publish: bool = True):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.every, self.resume_at, self.keep_partial = max(1, int(every)), resume_at, \
@@ -173,6 +173,9 @@ class CsvObserver(Observer):
         #: rows formatted by a child process where the system can fork
         #: (:mod:`cosim.row_writer`; ``cosim run`` asks for it)
         self.background = background and can_fork()
+        #: rename the complete file at on_end; False: the caller calls :meth:`publish`
+        #: (after writing what must exist whenever results.csv does, the summary)
+        self.publish_at_end = publish
         self.writer = None
 
     def on_start(self, run: RunInfo) -> None:
@@ -207,10 +210,14 @@ class CsvObserver(Observer):
             return
         writer, self.writer = self.writer, None
         writer.close(completed)
-        if completed:
-            os.replace(self.partial, self.path)
-        elif not self.keep_partial:
+        if completed and self.publish_at_end:
+            self.publish()
+        elif not completed and not self.keep_partial:
             self.partial.unlink(missing_ok=True)
+
+    def publish(self) -> None:
+        """results.csv.partial, complete, renamed to results.csv."""
+        os.replace(self.partial, self.path)
 
 
 class ProgressObserver(Observer):

@@ -70,14 +70,18 @@ def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, 
         time.sleep(delay)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=60)
-        kills.append((delay, proc.returncode))
-        assert not (out / "results.csv").exists() or proc.returncode == 0
-        if proc.returncode == 0:  # it ended before the kill: nothing left to resume
+        # the run had ended if results.csv is there (the kill may land while the process
+        # shuts down), and then its summary is written too: results.csv comes last
+        ended = (out / "results.csv").exists()
+        kills.append((delay, proc.returncode, ended))
+        assert ended or proc.returncode != 0
+        if ended:  # nothing left to resume
+            assert (out / "summary.json").exists() and (out / "baseline.csv").exists()
             break
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "resume", str(out), "--no-plots",
                         "--quiet"], capture_output=True, text=True, timeout=600)
-    if "already complete" in r.stderr:  # the second kill came after the end
-        assert kills[-1][1] == 0
+    if "already complete" in r.stderr:  # the last kill came after the end
+        assert kills[-1][2]
     else:
         assert r.returncode == 0, (kills, r.stderr)
     assert (out / "results.csv").read_bytes() == (tmp_path / "ref" / "results.csv").read_bytes(), kills
