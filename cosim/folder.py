@@ -5,7 +5,8 @@ summary beside it.
 Folder contents: ``results.csv`` (streamed as the run goes, every ``record_every``-th
 point, formatted by a child process where the system can fork: :mod:`cosim.row_writer`),
 ``baseline.csv``, ``summary.json``; with checkpoints also ``run.json`` and
-``checkpoint.bin`` (:mod:`cosim.checkpoint`) until the run completes.
+``checkpoint.bin`` (:mod:`cosim.checkpoint`) until the run completes. results.csv gets its
+name last, so a folder that has it is complete.
 """
 from __future__ import annotations
 
