@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -81,13 +82,18 @@ _FOUND: dict[str, OptimisedWeights] = {}
 def search_key(B0: np.ndarray, pattern: np.ndarray, starts: int, seed: int) -> str:
     """Everything a search's result depends on: its inputs, this module's source and the
     numpy and scipy versions (SLSQP and the SVD may round differently in another)."""
-    import scipy
-    h = hashlib.sha256(Path(__file__).read_bytes())
-    for part in (np.__version__, scipy.__version__, B0.shape, pattern.shape, starts, seed):
+    h = hashlib.sha256(_source_and_versions())
+    for part in (B0.shape, pattern.shape, starts, seed):
         h.update(repr(part).encode())
     h.update(np.ascontiguousarray(B0, float).tobytes())
     h.update(np.ascontiguousarray(pattern, float).tobytes())
     return h.hexdigest()
+
+
+@lru_cache(maxsize=1)
+def _source_and_versions() -> bytes:
+    import scipy
+    return Path(__file__).read_bytes() + repr((np.__version__, scipy.__version__)).encode()
 
 
 def searches() -> dict[str, dict]:

@@ -89,7 +89,6 @@ class SpinUpCache:
         self.folder.mkdir(parents=True, exist_ok=True)
         atomic_write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
 
-
     # ----- the W searches (controller_fmu.weights), half a second each ---------------------
     def load_weights(self) -> None:
         """Give this process the W searches kept here (none if the file is unreadable)."""

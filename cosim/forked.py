@@ -2,9 +2,10 @@
 ``cosim run``, which took as long as the run's loop, drawn on both cores.
 
 :func:`split` runs every other job in a child (Linux only: elsewhere, for fewer than two
-jobs, or when the system refuses a process, all run here) and returns every job's result in order. The child inherits the
-imported modules and the data, ignores SIGINT (Ctrl-C is the parent's decision), and
-leaves with ``os._exit`` so that no exit handler of the parent runs twice. If the parent
+jobs, or when the system refuses a process, all run here) and returns every job's result
+in order. The child inherits the imported modules and the data, ignores SIGINT (Ctrl-C
+is the parent's decision), and leaves with ``os._exit`` so that no exit handler of the
+parent runs twice. If the parent
 is interrupted or fails, it stops the child with SIGTERM, which the child turns into an
 exception, so a file it was writing (cosim.files.replacing) is removed, and waits for it.
 A job that fails in the child fails the call in the parent with the child's reason.
@@ -81,10 +82,9 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
     ok, value = pickle.loads(data) if data else (False, f"the child ended ({status})")
     if not ok:
         raise ChildFailed(value)
-    results = []
-    for a, b in zip(done, value + [None]):
-        results += [a, b]
-    return results[:len(jobs)]
+    results = [None] * len(jobs)
+    results[0::2], results[1::2] = done, value
+    return results
 
 
 def _terminated(signum, frame):

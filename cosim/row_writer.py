@@ -12,9 +12,10 @@ are the same either way (tests/master/test_row_writer.py).
 The child (:func:`cosim.forked.fork`) inherits the open file (and its offset) and nothing
 else of use: it ignores SIGINT, so that Ctrl-C is the parent's decision, never touches an
 FMU and leaves with ``os._exit``, so no exit handler of the parent (an FMU's cleanup, a
-temporary folder) runs twice. It ends when the pipe closes: at the end of the run, or when the parent dies, after
-writing what it was sent. A write error in the child (a full disk) reaches the parent as
-an ``OSError`` with the child's reason, at the next :meth:`sync` or at :meth:`close`.
+temporary folder) runs twice. It ends when the pipe closes: at the end of the run, or
+when the parent dies, after writing what it was sent. A write error in the child (a full
+disk) reaches the parent as an ``OSError`` with the child's reason, at the next
+:meth:`sync` or at :meth:`close`.
 """
 from __future__ import annotations
 
@@ -57,7 +58,7 @@ class ForkedWriter:
     it has not written yet (the caller removes or truncates the file)."""
 
     def __init__(self, file, n_columns: int):
-        self.n_columns, self.name = n_columns, os.path.basename(getattr(file, "name", "rows"))
+        self.name = os.path.basename(getattr(file, "name", "rows"))
         file.flush()
         rows_r, rows_w = os.pipe()
         answers_r, answers_w = os.pipe()
@@ -66,6 +67,7 @@ class ForkedWriter:
             fcntl.fcntl(rows_w, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         except (ImportError, AttributeError, OSError):
             pass  # a smaller pipe only makes the run wait more often for the child
+
         def child():
             os.close(rows_w)
             os.close(answers_r)
@@ -132,7 +134,7 @@ def _child(fd: int, rows_r: int, answers_w: int, n_columns: int) -> None:
     rows = open(rows_r, "rb")
     answers = open(answers_w, "wb", buffering=0)
     try:
-        out = open(os.dup(fd), "wb")
+        out = InlineWriter(open(os.dup(fd), "wb"), n_columns)
         row_bytes = 8 * n_columns
         while True:
             head = rows.read(_MESSAGE.size)
@@ -143,12 +145,10 @@ def _child(fd: int, rows_r: int, answers_w: int, n_columns: int) -> None:
                 data = rows.read(n * row_bytes)
                 if len(data) < n * row_bytes:
                     break  # the parent died mid-message: write nothing of it
-                out.write(format_rows(np.frombuffer(data).reshape(n, n_columns)).encode())
+                out.write(np.frombuffer(data).reshape(n, n_columns))
             else:
-                out.flush()
-                os.fsync(out.fileno())
-                answers.write(_ANSWER.pack(out.tell()))
-        out.close()
+                answers.write(_ANSWER.pack(out.sync()))
+        out.close(completed=True)
     except BaseException as exc:
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
         answers.write(_ANSWER.pack(-1) + reason.encode("utf-8", "replace"))
