@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import os
 import subprocess
 import sys
 import tempfile
@@ -79,10 +80,20 @@ def source_files(packages: list[Path]) -> list[Path]:
     return files
 
 
+def interpreter_identity(executable: str | None = None) -> str:
+    """The Python an FMU is built for: its folder (a virtual environment is told by where
+    its ``python`` lies) and the binary that name resolves to. ``python`` and ``python3``
+    of one environment are one interpreter: hashing the name as typed rebuilt the FMUs,
+    and so missed the spin-up cache, each time a user switched between ``cosim`` (whose
+    script says python3) and ``python -m cosim.cli``."""
+    exe = Path(executable or sys.executable)
+    return f"{exe.parent}\n{os.path.realpath(exe)}"
+
+
 def fingerprint(packages: list[Path], extra: str = "") -> str:
     # the native helper bakes in this Python's paths: another Python means another FMU
-    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n{sys.executable}\n"
-                       .encode())
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n"
+                       f"{interpreter_identity()}\n".encode())
     for f in source_files(packages):
         h.update(f"{f.parent.name}/{f.name}\n".encode())
         h.update(f.read_bytes())

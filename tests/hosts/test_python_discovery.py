@@ -150,3 +150,21 @@ def test_fmpy_without_a_package_fails_at_instantiate_naming_it(plant_fmu_path, t
     assert len(lines) == 1, lines
     assert "cannot import scipy" in lines[0] and "install" in lines[0], lines[0]
     assert "Segmentation" not in r.stderr and "corrupted" not in r.stderr
+
+
+def test_one_environments_python_and_python3_build_one_fmu(tmp_path, monkeypatch):
+    """`cosim` (a script that says python3) and `python -m cosim.cli` are one interpreter:
+    their FMUs must have one fingerprint, or each switch rebuilds the FMUs and misses the
+    spin-up cache. Another environment's Python is another interpreter."""
+    from fmi_facade.build import fingerprint
+    from plant_fmu.build import PACKAGES
+    real = Path(sys.executable).resolve()
+    prints = {}
+    for env, name in [("a", "python"), ("a", "python3"), ("b", "python")]:
+        exe = tmp_path / env / "bin" / name
+        exe.parent.mkdir(parents=True, exist_ok=True)
+        exe.symlink_to(real)
+        monkeypatch.setattr(sys, "executable", str(exe))
+        prints[env, name] = fingerprint(PACKAGES, extra="ReservoirPlant")
+    assert prints["a", "python"] == prints["a", "python3"]
+    assert prints["a", "python"] != prints["b", "python"]
