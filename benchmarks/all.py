@@ -101,13 +101,16 @@ def step_costs(fmus: Path, repeat: int) -> None:
     def law_cost(params):
         c = SampledSuperTwisting(build_law(params))
         c.start(sigmas[0], D)
-        k = iter(range(10**9))
-        return median(lambda: per_call(lambda: c.step(DAY, sigmas[next(k) % 64], D), 3000),
-                      repeat)
+        k, active = iter(range(10**9)), []
+        cost = median(lambda: per_call(
+            lambda: active.append(c.step(DAY, sigmas[next(k) % 64], D).active), 3000), repeat)
+        return cost, np.mean(active)
     with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs them
         plant = median(lambda: per_call(lambda: model.step(Q, DAY), 5000), repeat)
-        free = law_cost(setup.controller_params)
-        limited = law_cost(dict(setup.controller_params, rate_limit=1, Q_max=1.0))
+        free, _ = law_cost(setup.controller_params)
+        # Q_max = 0.1 m3/s limits every step and still reaches the demand (0.1 ||W||_1 =
+        # 2.9 > 1.5); Q_max = 1 (before 2026-12-17) limited only 44 % of them
+        limited, active = law_cost(dict(setup.controller_params, rate_limit=1, Q_max=0.1))
     s = replace(load_scenario("scenario-1").with_options(duration=2 * 365.25 * DAY),
                 spin_up=False)
     def per_step(engine):
@@ -119,7 +122,8 @@ def step_costs(fmus: Path, repeat: int) -> None:
             "fmu": statistics.median(p[1] for p in pairs)}
     ratio = statistics.median(f / i for i, f in pairs)
     print(f"2. level 0, us a step (median of {repeat}): plant {plant * 1e6:.1f}; law "
-          f"{free * 1e6:.1f}, with the rate limit active {limited * 1e6:.1f}")
+          f"{free * 1e6:.1f}, with the rate limit active {limited * 1e6:.1f} (on {active:.0%} of "
+          f"the steps)")
     print(f"   closed loop in-process {loop['inprocess'] * 1e6:.1f}, through the FMUs "
           f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
           f" a step, ratio {ratio:.2f} (median of the interleaved pairs)")

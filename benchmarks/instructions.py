@@ -47,7 +47,8 @@ def child(kind: str, steps: int, fmus: Path) -> None:
             from cosim.scenario import load_scenario
             params = closed_loop.prepare(load_scenario("scenario-1")).controller_params
             if kind == "law-limited":
-                params = dict(params, rate_limit=1, Q_max=1.0)
+                # every step limited, the demand reachable (see benchmarks/all.py)
+                params = dict(params, rate_limit=1, Q_max=0.1)
             c = SampledSuperTwisting(build_law(params))
             sigmas = np.random.default_rng(0).normal(0, 1e5, (steps, 6))
             D = np.array([-1.5])

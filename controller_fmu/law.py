@@ -180,7 +180,8 @@ class SampledSuperTwisting:
         self.sigma = np.zeros(m)  # held sample
         self.demand = np.zeros(n_r)  # held sample
         self.limited = False  # command at the held sample was limited
-        self._held_excess: float | None = None  # excess(Q*) at the held sample, if limited
+        #: (Q*, excess(Q*)) at the held sample when it was limited; None: not worked out
+        self._held: tuple[np.ndarray, float] | None = None
 
     def start(self, sigma, D=()) -> Limited:
         """Initialise at t0 from the first sample; nu_0 = 0."""
@@ -190,15 +191,18 @@ class SampledSuperTwisting:
     def step(self, H: float, sigma, D=()) -> Limited:
         """Integrate nu over [t_k, t_k + H) with the held sample, then command from the
         new sample (sigma_k+1, D_k+1)."""
-        nu = self.law.nu_rate(self.sigma)
-        nu *= H
-        nu += self.nu
+        delta = self.law.nu_rate(self.sigma)
+        delta *= H
+        nu = self.nu + delta
         if self.limited:
-            law, Q_max = self.law, self.law.Q_max
-            before = self._held_excess
-            if before is None:  # after set_state
-                before = excess(law.unconstrained(self.sigma, self.nu, self.demand), Q_max)
-            after = excess(law.unconstrained(self.sigma, nu, self.demand), Q_max)
+            law = self.law
+            if self._held is None:  # after set_state
+                Q_star = law.unconstrained(self.sigma, self.nu, self.demand)
+                self._held = (Q_star, excess(Q_star, law.Q_max))
+            Q_star, before = self._held
+            # Q* is affine in nu: the held command moved by P delta, with no second
+            # feedback term
+            after = excess(Q_star + law.P @ delta, law.Q_max)
             if after > before:
                 nu = self.nu
         return self._hold(sigma, D, nu)
@@ -210,15 +214,15 @@ class SampledSuperTwisting:
         Q_star = self.law.unconstrained(sigma, nu, D)
         out = self.law.limit(Q_star, D)
         self.nu, self.sigma, self.demand, self.limited = nu, sigma, D, out.active
-        self._held_excess = excess(Q_star, self.law.Q_max) if out.active else None
+        self._held = (Q_star, excess(Q_star, self.law.Q_max)) if out.active else None
         return out
 
     def snapshot(self) -> tuple:
         """Everything :meth:`step` changes, for :meth:`restore` (a refused step)."""
-        return self.nu, self.sigma, self.demand, self.limited, self._held_excess
+        return self.nu, self.sigma, self.demand, self.limited, self._held
 
     def restore(self, snapshot: tuple) -> None:
-        self.nu, self.sigma, self.demand, self.limited, self._held_excess = snapshot
+        self.nu, self.sigma, self.demand, self.limited, self._held = snapshot
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {"nu": self.nu.copy(), "sigma": self.sigma.copy(), "demand": self.demand.copy(),
@@ -232,4 +236,4 @@ class SampledSuperTwisting:
         self.sigma = np.array(state["sigma"], float)
         self.demand = np.array(state["demand"], float)
         self.limited = bool(state["limited"])
-        self._held_excess = None
+        self._held = None

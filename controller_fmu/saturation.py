@@ -15,19 +15,19 @@ projection is a plain clip.
 The projection is a small convex QP (n = 29 unknowns, at most 2 equality rows). When
 every well belongs to one row at most (scenarios 1 and 2), the rows separate, and each
 is a one-dimensional search for its Lagrange multiplier over a clipped vector, solved
-exactly by :func:`project_on_row` (microseconds). Rows that share wells fall back to a
+exactly by :class:`RowProjection` (microseconds). Rows that share wells fall back to a
 primal active-set method started from the feasible point Q_ls (bounded least squares),
 also exact but a hundred times slower.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Limited:
+class Limited(NamedTuple):  # a tuple: built every step, at a third of a dataclass's cost
     """Result of :func:`limit_rates`."""
 
     Q: np.ndarray
@@ -39,7 +39,10 @@ class Limited:
 
 def excess(Q: np.ndarray, Q_max: float) -> float:
     """||max(|Q| - Q_max, 0)||_2: how far a command lies outside the box."""
-    return float(np.linalg.norm(np.maximum(np.abs(Q) - Q_max, 0.0)))
+    outside = np.abs(Q)
+    outside -= Q_max
+    np.maximum(outside, 0.0, out=outside)
+    return math.sqrt(outside @ outside)  # norm's own formula, without its wrapper
 
 
 def limit_rates(Q_star: np.ndarray, W: np.ndarray, D: np.ndarray, Q_max: float) -> Limited:
@@ -53,21 +56,23 @@ class RateLimits:
     def __init__(self, W: np.ndarray, Q_max: float):
         self.W, self.Q_max = np.asarray(W, float), float(Q_max)
         support = self.W != 0
-        #: every well in one row at most: the rows separate (:func:`project_on_row`)
-        self.rows = [(np.flatnonzero(on), self.W[r, on]) for r, on in enumerate(support)] \
+        #: every well in one row at most: the rows separate (:class:`RowProjection`)
+        self.rows = [(_index(on), RowProjection(self.W[r, on], self.Q_max))
+                     for r, on in enumerate(support)] \
             if np.all(support.sum(axis=0) <= 1) else None
 
     def __call__(self, Q_star: np.ndarray, D: np.ndarray) -> Limited:
         W, Q_max = self.W, self.Q_max
-        if not Q_star.size or np.abs(Q_star).max() <= Q_max:
+        if not Q_star.size or max(Q_star.max(), -Q_star.min()) <= Q_max:
             return Limited(Q_star.copy(), False, True)
+        Q = np.minimum(Q_star, Q_max)
+        np.maximum(Q, -Q_max, out=Q)
         if W.shape[0] == 0:
-            return Limited(np.clip(Q_star, -Q_max, Q_max), True, True)
+            return Limited(Q, True, True)
         if self.rows is not None:
-            Q = np.clip(Q_star, -Q_max, Q_max)
             feasible = True
-            for r, (on, w) in enumerate(self.rows):
-                Q[on], ok = project_on_row(Q_star[on], w, float(D[r]), Q_max)
+            for r, (on, row) in enumerate(self.rows):
+                Q[on], ok = row(Q_star[on], float(D[r]))
                 feasible &= ok
             return Limited(Q, True, feasible)
         from scipy.optimize import lsq_linear  # here: 0.1 s of import that rows that
@@ -80,31 +85,66 @@ class RateLimits:
         return Limited(_project(Q_star, W, target, Q_max, Q0), True, feasible)
 
 
+def _index(mask: np.ndarray) -> slice | np.ndarray:
+    """The entries of ``mask``: a slice when they are contiguous (a view, not a copy)."""
+    on = np.flatnonzero(mask)
+    return slice(int(on[0]), int(on[-1]) + 1) if on.size and on[-1] - on[0] == on.size - 1 \
+        else on
+
+
 def project_on_row(q: np.ndarray, w: np.ndarray, d: float, u: float) -> tuple[np.ndarray, bool]:
     """min ||x - q|| s.t. w . x = d, |x_i| <= u, for one row w with no zero entry; when
     d is out of reach, the nearest reachable d' = clip(d, -u ||w||_1, u ||w||_1) instead.
-    Returns (x, whether d was reachable).
+    Returns (x, whether d was reachable). See :class:`RowProjection`."""
+    return RowProjection(np.asarray(w, float), float(u))(np.asarray(q, float), float(d))
+
+
+class RowProjection:
+    """:func:`project_on_row` for one row w and bound u, with what depends on them alone
+    (the reach u ||w||_1, the work arrays) set up once.
 
     Exact, with no iteration: the KKT conditions give x(lam) = clip(q + lam w, -u, u),
     and phi(lam) = w . x(lam) is continuous, non-decreasing and piecewise linear, with
     kinks where an entry meets a bound, lam = (+-u - q_i) / w_i. phi at the sorted kinks
-    brackets d', and phi is linear in between: one division gives lam."""
-    reach = u * np.abs(w).sum()
-    scale = reach + abs(d)
-    feasible = abs(d) <= reach + 1e-12 * scale
-    d = min(max(d, -reach), reach)
-    kinks = np.sort(np.concatenate([(u - q) / w, (-u - q) / w]))
-    phi = np.clip(q + kinks[:, None] * w, -u, u) @ w
-    k = int(np.searchsorted(phi, d))  # phi[k - 1] < d <= phi[k]
-    if k == 0:
-        lam = kinks[0]
-    elif k == len(kinks):
-        lam = kinks[-1]
-    else:
-        lo, hi = kinks[k - 1], kinks[k]
-        slope = (phi[k] - phi[k - 1]) / (hi - lo) if hi > lo else 0.0
-        lam = lo + (d - phi[k - 1]) / slope if slope > 0 else hi
-    return np.clip(q + lam * w, -u, u), bool(feasible)
+    brackets d', and phi is linear in between: one division gives lam. (phi at all 2n
+    kinks is a 2n x n product: at n = 29 a handful of numpy calls, cheaper than sorting
+    out the slopes one kink at a time.)"""
+
+    def __init__(self, w: np.ndarray, u: float):
+        self.w, self.u = w, u
+        self.reach = u * np.abs(w).sum()
+        n = len(w)
+        self._plus_minus_u = np.array([[u], [-u]])
+        self._kinks = np.empty(2 * n)
+        self._kinks_by_bound = self._kinks.reshape(2, n)  # rows: the kinks at +u, at -u
+        self._at_kinks = np.empty((2 * n, n))
+
+    def __call__(self, q: np.ndarray, d: float) -> tuple[np.ndarray, bool]:
+        w, u, reach = self.w, self.u, self.reach
+        feasible = abs(d) <= reach + 1e-12 * (reach + abs(d))
+        d = min(max(d, -reach), reach)
+        kinks, X = self._kinks, self._at_kinks
+        by_bound = np.subtract(self._plus_minus_u, q, out=self._kinks_by_bound)
+        by_bound /= w
+        kinks.sort()
+        np.multiply(kinks[:, None], w, out=X)
+        X += q
+        np.minimum(X, u, out=X)
+        np.maximum(X, -u, out=X)
+        phi = X @ w
+        k = int(phi.searchsorted(d))  # phi[k - 1] < d <= phi[k]
+        if k == 0:
+            lam = kinks[0]
+        elif k == len(kinks):
+            lam = kinks[-1]
+        else:
+            lo, hi = kinks[k - 1], kinks[k]
+            slope = (phi[k] - phi[k - 1]) / (hi - lo) if hi > lo else 0.0
+            lam = lo + (d - phi[k - 1]) / slope if slope > 0 else hi
+        x = lam * w
+        x += q
+        np.minimum(x, u, out=x)
+        return np.maximum(x, -u, out=x), bool(feasible)
 
 
 def _project(q: np.ndarray, W: np.ndarray, b: np.ndarray, u: float, x: np.ndarray) -> np.ndarray:
