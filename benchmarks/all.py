@@ -7,7 +7,8 @@ machine, the date and the commit printed first. Medians of ``--repeat`` interlea
    cache warm), whole process, and the phases of one run from its summary;
 2. the pure plant step at level 0, the controller law without and with an active rate
    limit, the closed loop in-process and through the FMUs (us a step), and the FMU
-   boundary's cost a step (the difference);
+   boundary's cost a step (the difference), and the boundary's floor with pythonfmu
+   (``benchmarks/boundary_floor.py``: two FMUs whose slaves do nothing);
 3. the per-step cost at refinement levels 2..4 and the growth exponent, quiet and with a
    second CPU-bound process (another ``cosim run`` in a loop) on the other core;
 4. the monolithic BDF comparison (``benchmarks/monolithic_bdf.py``, 3 years) and the
@@ -127,6 +128,10 @@ def step_costs(fmus: Path, repeat: int) -> None:
     print(f"   closed loop in-process {loop['inprocess'] * 1e6:.1f}, through the FMUs "
           f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
           f" a step, ratio {ratio:.2f} (median of the interleaved pairs)")
+    floor = subprocess.run([sys.executable, str(HERE / "boundary_floor.py"), "--repeat",
+                            str(repeat)], capture_output=True, text=True)
+    print("   python benchmarks/boundary_floor.py: " +
+          (floor.stdout or floor.stderr).strip().replace("\n", "\n   "))
 
 
 def scaling(fmus: Path, levels, loaded: bool) -> None:

@@ -1,0 +1,109 @@
+"""The floor of the FMU boundary with pythonfmu: what a closed-loop step costs through two
+FMUs whose Python slaves do nothing, against issue 14's target of 15 us for ours.
+
+A step of ``cosim run`` makes six calls per step into two FMUs: set the inputs, fmi2DoStep,
+get the outputs, on each. Our C layer serves the gets and sets from a buffer without
+Python (docs/design.md); fmi2DoStep always goes through pythonfmu's C++ wrapper into the
+Python slave's ``do_step``. This script builds, in a temporary folder, an FMU with
+pythonfmu alone whose slave has one Real input and one output and a ``do_step`` that
+returns True, and times from this process, with the master's raw ctypes calls
+(cosim.compat.raw_function, preallocated arrays):
+
+  * fmi2DoStep of the empty slave (the least a Python-stepped FMU costs a step);
+  * fmi2GetReal of one value from the empty slave (pythonfmu's own path, with the GIL and
+    Python lists; ours serves it in C);
+  * a bare ctypes call into C that does nothing Python-side (libc ``labs``): the cost of
+    each of the six calls before any FMU code runs.
+
+The floor of a closed-loop step is then 2 x doStep + 4 x the bare call (our gets and
+sets) and is printed beside the target.
+
+    python benchmarks/boundary_floor.py [--steps 20000] [--repeat 5]
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import statistics
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+SLAVE = textwrap.dedent('''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+    class EmptySlave(Fmi2Slave):
+        """One Real input, one Real output, a step that does nothing."""
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.x = 0.0
+            self.y = 0.0
+            self.register_variable(Real("x", causality=Fmi2Causality.input))
+            self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+        def do_step(self, current_time, step_size):
+            return True
+''')
+
+
+def per_call(f, n: int, repeat: int) -> float:
+    def once():
+        t = time.perf_counter()
+        for _ in range(n):
+            f()
+        return (time.perf_counter() - t) / n
+    once()
+    return statistics.median(once() for _ in range(repeat))
+
+
+def main(argv=None) -> None:
+    a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    a.add_argument("--steps", type=int, default=20000)
+    a.add_argument("--repeat", type=int, default=5)
+    args = a.parse_args(argv)
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from pythonfmu import FmuBuilder
+
+    from cosim.compat import raw_function
+    with tempfile.TemporaryDirectory(prefix="boundary_floor_") as tmp:
+        script = Path(tmp) / "EmptySlave.py"
+        script.write_text(SLAVE)
+        fmu = FmuBuilder.build_FMU(script, dest=Path(tmp) / "EmptySlave.fmu")
+        md = read_model_description(str(fmu))
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), Path(tmp) / "x"),
+                          modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName="empty")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        component = slave.component
+        do_step, get_real = raw_function(slave, "fmi2DoStep"), raw_function(slave, "fmi2GetReal")
+        y = next(v.valueReference for v in md.modelVariables if v.name == "y")
+        vrs, values = (ctypes.c_uint * 1)(y), (ctypes.c_double * 1)()
+        clock = [0.0]
+
+        def step():
+            do_step(component, clock[0], 1.0, 1)
+            clock[0] += 1.0
+        labs = ctypes.CDLL(None).labs
+        labs.argtypes, labs.restype = [ctypes.c_long], ctypes.c_long
+        t_step = per_call(step, args.steps, args.repeat)
+        t_get = per_call(lambda: get_real(component, vrs, 1, values), args.steps, args.repeat)
+        t_bare = per_call(lambda: labs(-1), args.steps, args.repeat)
+        slave.terminate()
+        slave.freeInstance()
+    floor = 2 * t_step + 4 * t_bare
+    print(f"pythonfmu's empty slave, us a call (median of {args.repeat} x {args.steps}): "
+          f"fmi2DoStep {t_step * 1e6:.2f}, fmi2GetReal of one value {t_get * 1e6:.2f}; "
+          f"a bare ctypes call {t_bare * 1e6:.2f}")
+    print(f"floor of a closed-loop step through two Python-stepped FMUs (2 doStep + 4 served "
+          f"get/set): {floor * 1e6:.1f} us, against the target of 15 us for the whole boundary")
+
+
+if __name__ == "__main__":
+    main()
