@@ -11,7 +11,9 @@ FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
 
 ``cosim.simulate(..., cache=SpinUpCache(folder))``; the command line uses a folder in
 the user's cache directory (``--no-cache`` turns it off). Files are written atomically
-(``.partial`` then rename); an unreadable entry is a miss, never an error.
+(``.partial`` then rename); an unreadable entry is a miss, never an error, and a folder
+that cannot be written keeps nothing, never fails the run: :attr:`SpinUpCache.failure`
+says why, for the caller to report (the command line prints one warning line).
 """
 from __future__ import annotations
 
@@ -56,6 +58,15 @@ class SpinUpCache:
     def __init__(self, folder: Path):
         self.folder = Path(folder)
         self.hits = self.misses = 0
+        #: why the last write failed ("folder: reason"); None while every write worked
+        self.failure: str | None = None
+
+    def _write(self, path: Path, data: bytes | str) -> None:
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, data)
+        except OSError as exc:  # a cache that cannot be kept is slower, not wrong
+            self.failure = f"{self.folder}: {exc.strerror or exc}"
 
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.spinup"
@@ -86,8 +97,7 @@ class SpinUpCache:
             meta.update(state="model", events=spin.state.events)
             items.update(u=spin.state.u, R=spin.state.R)
         items["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
-        self.folder.mkdir(parents=True, exist_ok=True)
-        atomic_write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
+        self._write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
 
     # ----- the W searches (controller_fmu.weights), half a second each ---------------------
     def load_weights(self) -> None:
@@ -111,8 +121,7 @@ class SpinUpCache:
         if not isinstance(kept, dict) or set(found) <= set(kept):
             return
         kept.update(found)
-        self.folder.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.folder / WEIGHTS_FILE, json.dumps(kept))
+        self._write(self.folder / WEIGHTS_FILE, json.dumps(kept))
 
 
 #: the W searches, by controller_fmu.weights.search_key

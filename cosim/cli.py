@@ -131,6 +131,10 @@ def cmd_run(args) -> int:
                       cache=cache)
     if cache:
         cache.save_weights()
+        if cache.failure:
+            print(f"warning: the spin-up cache was not kept ({cache.failure}); the next run "
+                  f"spins up again (XDG_CACHE_HOME moves the cache, --no-cache skips it)",
+                  file=sys.stderr)
     _report(result.summary)
     return _plots(args, result, out)
 

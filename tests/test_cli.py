@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -34,6 +35,19 @@ def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir
     (out / "events.png").unlink()
     r = cosim("plot", str(out))
     assert r.returncode == 0 and (out / "events.png").exists()
+
+
+def test_run_with_a_cache_folder_that_cannot_be_made_warns_and_succeeds(tmp_path, fmu_dir):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--stop", "30d", "--quiet",
+                        "--no-plots", "--out", str(tmp_path / "r"), "--fmus", str(fmu_dir)],
+                       capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ, XDG_CACHE_HOME=str(blocker)))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "r" / "results.csv").is_file()
+    warning, = [line for line in r.stderr.splitlines() if "cache" in line]
+    assert warning.startswith("warning: the spin-up cache was not kept (" + str(blocker))
 
 
 def test_run_history_and_list(tmp_path, fmu_dir):

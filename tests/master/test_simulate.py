@@ -91,6 +91,18 @@ def test_a_corrupted_cache_entry_is_a_miss(short_scenario, fmu_dir, tmp_path):
     assert cache.hits == 0 and cache.misses == 2
 
 
+def test_a_cache_that_cannot_be_written_keeps_nothing_and_fails_nothing(
+        short_scenario, fmu_dir, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    cache = SpinUpCache(blocker / "cache")  # mkdir under a file: NotADirectoryError
+    fresh = cosim.simulate(short_scenario, fmus=fmu_dir)
+    _same(fresh, cosim.simulate(short_scenario, fmus=fmu_dir, cache=cache))
+    assert cache.misses == 1 and cache.failure.startswith(str(blocker / "cache"))
+    cache.save_weights()  # the W searches too
+    assert not (blocker / "cache").exists()
+
+
 def test_saved_result_loads_back_bitwise(short_scenario, fmu_dir, tmp_path):
     r = cosim.simulate(short_scenario, fmus=fmu_dir)
     back = Result.load(r.save(tmp_path / "out"))
