@@ -64,7 +64,7 @@ class SpinUpCache:
     def _write(self, path: Path, data: bytes | str) -> None:
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            atomic_write(path, data)
+            atomic_write(path, data, shared=True)  # runs side by side share the cache
         except OSError as exc:  # a cache that cannot be kept is slower, not wrong
             self.failure = f"{self.folder}: {exc.strerror or exc}"
 

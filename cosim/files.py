@@ -12,18 +12,21 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
-def partial_of(path: Path, keep_suffix: bool = False) -> Path:
+def partial_of(path: Path, keep_suffix: bool = False, shared: bool = False) -> Path:
     path = Path(path)
     if keep_suffix:
         return path.with_name(f"{path.stem}.partial{path.suffix}")
-    return path.with_name(path.name + ".partial")
+    return path.with_name(path.name + (f".{os.getpid()}.partial" if shared else ".partial"))
 
 
 @contextmanager
-def replacing(path: Path, durable: bool = False, keep_suffix: bool = False):
-    """Yields the partial path to write; renames it onto ``path`` on success."""
+def replacing(path: Path, durable: bool = False, keep_suffix: bool = False,
+              shared: bool = False):
+    """Yields the partial path to write; renames it onto ``path`` on success.
+    ``shared``: other processes may write ``path`` at the same time (the user cache), so
+    the partial name carries this process's id and two writers never share one."""
     path = Path(path)
-    partial = partial_of(path, keep_suffix)
+    partial = partial_of(path, keep_suffix, shared)
     try:
         yield partial
         if durable:
@@ -35,8 +38,9 @@ def replacing(path: Path, durable: bool = False, keep_suffix: bool = False):
         raise
 
 
-def atomic_write(path: Path, data: str | bytes, durable: bool = False) -> Path:
-    with replacing(path, durable) as partial:
+def atomic_write(path: Path, data: str | bytes, durable: bool = False,
+                 shared: bool = False) -> Path:
+    with replacing(path, durable, shared=shared) as partial:
         if isinstance(data, bytes):
             partial.write_bytes(data)
         else:

@@ -15,6 +15,7 @@ import sys
 import tempfile
 import warnings
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import pythonfmu
@@ -309,9 +310,30 @@ def build_if_stale(facade_module: str, model_identifier: str, table_factory, des
         "" if geometry_raw is None else ":" + geometry_digest))
     if not force and fmu_fingerprint(target) == print_:
         return target
-    xml = model_description(table_factory(), model_identifier, description, print_,
-                            default_step=SECONDS_PER_DAY, default_stop=DEFAULT_STOP,
-                            generation_tool=f"induced-seismicity toolkit (pythonfmu "
-                                            f"{pythonfmu.__version__} + fmi_facade)")
-    return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml, print_,
-                     geometry_digest, geometry_raw)
+    with _building(Path(out_dir)):
+        # another process may have built it while this one waited for the folder
+        if not force and fmu_fingerprint(target) == print_:
+            return target
+        xml = model_description(table_factory(), model_identifier, description, print_,
+                                default_step=SECONDS_PER_DAY, default_stop=DEFAULT_STOP,
+                                generation_tool=f"induced-seismicity toolkit (pythonfmu "
+                                                f"{pythonfmu.__version__} + fmi_facade)")
+        return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml,
+                         print_, geometry_digest, geometry_raw)
+
+
+@contextmanager
+def _building(out_dir: Path):
+    """One build at a time in ``out_dir``, across processes (an flock on a lock file):
+    runs started together in one folder wrote the same partial FMU, and all but one
+    failed ("No such file or directory: 'fmus/.ReservoirPlant.fmu.partial'"). Where
+    fcntl is missing (Windows) builds are not serialised."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    with open(out_dir / ".build.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        yield

@@ -50,6 +50,20 @@ def test_run_with_a_cache_folder_that_cannot_be_made_warns_and_succeeds(tmp_path
     assert warning.startswith("warning: the spin-up cache was not kept (" + str(blocker))
 
 
+def test_builds_started_together_in_one_folder_all_succeed(tmp_path):
+    """Three `cosim build` at once into one empty folder (as runs started together do):
+    every one succeeds, and the FMUs they leave are whole and up to date."""
+    from cosim.fmus import stale
+    out = tmp_path / "fmus"
+    runs = [subprocess.Popen([sys.executable, "-m", "cosim.cli", "build", "--out", str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for _ in range(3)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in runs]
+    assert all(code == 0 for code, _ in results), results
+    assert stale(out, ["ReservoirPlant", "SuperTwistingController"]) == []
+    assert sorted(f.name for f in out.iterdir() if "partial" in f.name) == []
+
+
 def test_run_history_and_list(tmp_path, fmu_dir):
     r = cosim("run", "history", "--stop", "2y", "--step", "10d", "--quiet", "--no-plots",
               "--out", str(tmp_path / "h"), "--fmus", str(fmu_dir))

@@ -141,3 +141,20 @@ def test_the_readme_example_runs_in_a_fresh_interpreter(tmp_path):
     events, n = out.stdout.split()
     assert float(events) > 0 and int(n) == 31
     assert list(tmp_path.iterdir()) == []  # the library wrote nothing where it ran
+
+
+def test_two_runs_writing_one_cache_entry_at_once_both_succeed(tmp_path):
+    """The user cache is shared by runs side by side: two processes writing the same entry
+    at the same moment must not share a partial file (each write succeeds, the entry is
+    whole)."""
+    import subprocess
+    import sys
+    path = tmp_path / "entry"
+    write = ("import sys; from cosim.files import atomic_write\n"
+             "for _ in range(300): atomic_write(sys.argv[1], sys.argv[2] * 4096, shared=True)")
+    runs = [subprocess.Popen([sys.executable, "-c", write, str(path), letter],
+                             stderr=subprocess.PIPE, text=True) for letter in "ab"]
+    errors = [(p.wait(timeout=120), p.stderr.read()) for p in runs]
+    assert errors == [(0, ""), (0, "")]
+    assert path.read_text() in ("a" * 4096, "b" * 4096)
+    assert [f.name for f in tmp_path.iterdir()] == ["entry"]
