@@ -327,7 +327,7 @@ def _building(out_dir: Path):
     """One build at a time in ``out_dir``, across processes (an flock on a lock file):
     runs started together in one folder wrote the same partial FMU, and all but one
     failed ("No such file or directory: 'fmus/.ReservoirPlant.fmu.partial'"). Where
-    fcntl is missing (Windows) builds are not serialised."""
+    fcntl is missing (Windows) or the file system has no locks, builds are not serialised."""
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
         import fcntl
@@ -335,5 +335,8 @@ def _building(out_dir: Path):
         yield
         return
     with open(out_dir / ".build.lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        except OSError:  # a file system without locks (some network mounts): unserialised
+            pass
         yield
