@@ -129,7 +129,7 @@ def step_costs(fmus: Path, repeat: int) -> None:
           f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
           f" a step, ratio {ratio:.2f} (median of the interleaved pairs)")
     floor = subprocess.run([sys.executable, str(HERE / "boundary_floor.py"), "--repeat",
-                            str(repeat)], capture_output=True, text=True)
+                            str(repeat), "--fmus", str(fmus)], capture_output=True, text=True)
     print("   python benchmarks/boundary_floor.py: " +
           (floor.stdout or floor.stderr).strip().replace("\n", "\n   "))
 

@@ -16,9 +16,11 @@ returns True, and times from this process, with the master's raw ctypes calls
     each of the six calls before any FMU code runs.
 
 The floor of a closed-loop step is then 2 x doStep + 4 x the bare call (our gets and
-sets) and is printed beside the target.
+sets) and is printed beside the target. Then, for comparison, our plant FMU at level 0
+(set Q, fmi2DoStep, get the outputs, as the master does them) against the pure model's
+step in the same process, with the served set and get timed alone.
 
-    python benchmarks/boundary_floor.py [--steps 20000] [--repeat 5]
+    python benchmarks/boundary_floor.py [--steps 20000] [--repeat 5] [--fmus fmus]
 """
 from __future__ import annotations
 
@@ -63,6 +65,7 @@ def main(argv=None) -> None:
     a = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     a.add_argument("--steps", type=int, default=20000)
     a.add_argument("--repeat", type=int, default=5)
+    a.add_argument("--fmus", type=Path, default=Path("fmus"))
     args = a.parse_args(argv)
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -103,6 +106,44 @@ def main(argv=None) -> None:
           f"a bare ctypes call {t_bare * 1e6:.2f}")
     print(f"floor of a closed-loop step through two Python-stepped FMUs (2 doStep + 4 served "
           f"get/set): {floor * 1e6:.1f} us, against the target of 15 us for the whole boundary")
+    ours(args)
+
+
+def ours(args) -> None:
+    """Our plant FMU's step against the pure model's, in this process."""
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+
+    from cosim.fmu_instance import FmuInstance
+    from plant_fmu.model import ReservoirModel
+    day = 86400.0
+    plant = FmuInstance(args.fmus / "ReservoirPlant.fmu", "plant")
+    plant.setup(0.0)
+    plant.enter_initialization()
+    plant.exit_initialization()
+    variables = plant.description.modelVariables
+    Q = plant.group([v.name for v in variables if v.name.startswith("Q[")])
+    y = plant.group([v.name for v in variables if v.causality == "output"])
+    Q.array[:] = -3.0
+    model = ReservoirModel()
+    Q_pure = np.full(model.n_wells, -3.0)
+    clock = [0.0]
+
+    def through_fmu():
+        Q.set()
+        plant.step(clock[0], day)
+        clock[0] += day
+        y.get()
+    n = args.steps // 10
+    with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs them
+        # interleaved, so that a slow spell hits all three
+        runs = [(per_call(through_fmu, n, 1), per_call(lambda: model.step(Q_pure, day), n, 1),
+                 per_call(lambda: (Q.set(), y.get()), n, 1)) for _ in range(args.repeat)]
+    plant.close()
+    fmu, pure, exchange = (statistics.median(r[i] for r in runs) * 1e6 for i in range(3))
+    print(f"our plant FMU at level 0, us a step: set Q + fmi2DoStep + get y {fmu:.1f}, the "
+          f"pure model {pure:.1f}: {fmu - pure:.1f} above it, of which the served set and get "
+          f"{exchange:.1f} and fmi2DoStep's path {fmu - pure - exchange:.1f}")
 
 
 if __name__ == "__main__":
