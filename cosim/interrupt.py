@@ -36,6 +36,11 @@ EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 #: instance bookkeeping
 _FMU_PACKAGES = {"fmi_facade", "plant_fmu", "controller_fmu", "signals_fmu", "pythonfmu"}
 _OWN_FILES = {"fmu_instance.py", "compat.py"}
+#: files of those packages that build FMUs and never run inside an FMI call: a Ctrl-C
+#: there stops the build at once (it leaves no FMU). Deferring it had let the C compiler,
+#: which the terminal interrupts too, fail, and the build go on to write an FMU without
+#: its FMI layer.
+_BUILD_FILES = {"build.py", "builder.py"}
 RECHECK_S = 0.02
 
 
@@ -56,7 +61,8 @@ def _unsafe(frame) -> bool:
     while frame is not None:
         path = frame.f_code.co_filename
         parts = Path(path).parts
-        if _FMU_PACKAGES.intersection(parts[-3:-1]) or (
+        build_time = parts[-1] in _BUILD_FILES or parts[-2:-1] == ("native",)
+        if (_FMU_PACKAGES.intersection(parts[-3:-1]) and not build_time) or (
                 len(parts) >= 2 and parts[-2] == "cosim" and parts[-1] in _OWN_FILES):
             return True
         if path.startswith("<frozen importlib"):

@@ -119,3 +119,35 @@ def test_sigint_at_any_moment_exits_130_and_leaves_no_partial_file(
     cache = Path(os.environ["XDG_CACHE_HOME"])
     assert not [f for f in cache.rglob("*") if ".partial" in f.name]
     assert interrupted >= len(cases) // 2, interrupted  # most runs were cut, not finished
+
+
+def _compiler_running(pgid: int) -> bool:
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        comm, rest = text[text.index("(") + 1:text.rindex(")")], text[text.rindex(")") + 2:]
+        if int(rest.split()[2]) == pgid and comm in ("cc", "gcc", "cc1", "as", "ld", "collect2"):
+            return True
+    return False
+
+
+def test_ctrl_c_while_the_fmu_layer_compiles_leaves_no_fmu(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, the C compiler included. The
+    build must stop with exit 130 and write nothing: it used to wait out the build (its
+    frames counted as inside an FMI call), see the killed compiler as "no compiler" and
+    write an FMU without its FMI layer, which later runs then took as up to date."""
+    out = tmp_path / "fmus"
+    proc = subprocess.Popen(_cosim() + ["build", "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not _compiler_running(proc.pid):
+        assert proc.poll() is None and time.monotonic() < deadline, "the compiler never ran"
+        time.sleep(0.002)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "cosim: interrupted (SIGINT)"
+    assert "Traceback" not in err and "without its FMI layer" not in err
+    assert not list(out.glob("*.fmu")) and not [f for f in out.iterdir() if "partial" in f.name]

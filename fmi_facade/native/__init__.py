@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import sysconfig
@@ -49,6 +50,9 @@ def add_layer(folder: Path, identifier: str, modules=MODULES) -> Path:
            f'-DCOSIM_IDENTIFIER="{identifier}"', f'-DCOSIM_MODULES="{" ".join(modules)}"',
            "-ldl"]
     run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode < 0:  # killed (a Ctrl-C reaches the compiler too): not "no compiler"
+        raise RuntimeError(f"compiling {SOURCE.name}: the C compiler was stopped by "
+                           f"{signal.Signals(-run.returncode).name}; no FMU was written")
     if run.returncode:
         raise NativeBuildError(f"compiling {SOURCE.name} failed: {run.stderr.strip()}")
     return out
