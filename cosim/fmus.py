@@ -47,11 +47,11 @@ def stale(fmu_dir: Path, names=ALL) -> list[str]:
     import controller_fmu.build as c
     import plant_fmu.build as p
     import signals_fmu.build as s
-    from fmi_facade.build import fingerprint, fmu_fingerprint
+    from fmi_facade.build import fingerprint, is_current
     packages = {"ReservoirPlant": p.PACKAGES, "SuperTwistingController": c.PACKAGES,
                 "ScenarioSignals": s.PACKAGES}
-    return [n for n in names if fmu_fingerprint(Path(fmu_dir) / f"{n}.fmu")
-            != fingerprint(packages[n], extra=n)]
+    return [n for n in names if not is_current(Path(fmu_dir) / f"{n}.fmu",
+                                               fingerprint(packages[n], extra=n))]
 
 
 def model_identifier(name: str, geometry=None) -> str:

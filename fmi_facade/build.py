@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -107,6 +108,23 @@ def fmu_fingerprint(fmu: Path, entry: str = FINGERPRINT_ENTRY) -> str | None:
             return z.read(entry).decode().strip()
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
+
+
+def is_current(fmu: Path, print_: str) -> bool:
+    """Whether ``fmu`` was built from these sources (fingerprint ``print_``) with its FMI
+    layer, or without it where no C compiler could add it. An FMU left without the layer
+    (a machine that had no compiler then; a build whose compiler was interrupted, before
+    that stopped the build) is rebuilt once a compiler is there."""
+    if fmu_fingerprint(fmu) != print_:
+        return False
+    if not sys.platform.startswith("linux") or not (os.environ.get("CC")
+                                                    or shutil.which("cc")):
+        return True
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return any(n.endswith("_pythonfmu.so") for n in z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def fmu_geometry(fmu: Path) -> str | None:
@@ -308,11 +326,11 @@ def build_if_stale(facade_module: str, model_identifier: str, table_factory, des
     target = Path(out_dir) / f"{model_identifier}.fmu"
     print_ = fingerprint(packages, extra=model_identifier + (
         "" if geometry_raw is None else ":" + geometry_digest))
-    if not force and fmu_fingerprint(target) == print_:
+    if not force and is_current(target, print_):
         return target
     with _building(Path(out_dir)):
         # another process may have built it while this one waited for the folder
-        if not force and fmu_fingerprint(target) == print_:
+        if not force and is_current(target, print_):
             return target
         xml = model_description(table_factory(), model_identifier, description, print_,
                                 default_step=SECONDS_PER_DAY, default_stop=DEFAULT_STOP,

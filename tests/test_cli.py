@@ -64,6 +64,28 @@ def test_builds_started_together_in_one_folder_all_succeed(tmp_path):
     assert sorted(f.name for f in out.iterdir() if "partial" in f.name) == []
 
 
+def test_an_fmu_left_without_its_fmi_layer_is_rebuilt_where_a_compiler_is(tmp_path):
+    """An FMU whose sources are current but that lacks our C layer (built where there was
+    no compiler, or by an interrupted build before that stopped it) is rebuilt, once."""
+    import zipfile
+    out = tmp_path / "fmus"
+    assert cosim("build", "--out", str(out)).returncode == 0
+    fmu = out / "ReservoirPlant.fmu"
+    with zipfile.ZipFile(fmu) as z:
+        entries = {i.filename: z.read(i.filename) for i in z.infolist()}
+    layerless = {n: b for n, b in entries.items() if not n.endswith("_pythonfmu.so")}
+    assert len(layerless) == len(entries) - 1
+    with zipfile.ZipFile(fmu, "w") as z:
+        for name, data in layerless.items():
+            z.writestr(name, data)
+    r = cosim("build", "--out", str(out))
+    assert r.returncode == 0 and "building ReservoirPlant.fmu in" in r.stderr, r.stderr
+    with zipfile.ZipFile(fmu) as z:
+        assert any(n.endswith("_pythonfmu.so") for n in z.namelist())
+    r = cosim("build", "--out", str(out))
+    assert r.returncode == 0 and "building" not in r.stderr
+
+
 def test_run_history_and_list(tmp_path, fmu_dir):
     r = cosim("run", "history", "--stop", "2y", "--step", "10d", "--quiet", "--no-plots",
               "--out", str(tmp_path / "h"), "--fmus", str(fmu_dir))
