@@ -26,8 +26,10 @@ import csv
 import hashlib
 import json
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from contextlib import contextmanager
@@ -111,8 +113,11 @@ def _client(scheduler: str | None, n_workers: int):
     """A Dask client on ``scheduler``, or on a local cluster of ``n_workers`` processes
     (one thread each) that is closed with it."""
     from dask.distributed import Client, LocalCluster
-    cluster = None if scheduler is not None else LocalCluster(
-        n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = None
+    if scheduler is None:
+        with _workers_ignore_ctrl_c():
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
     client = Client(scheduler or cluster)
     try:
         yield client
@@ -120,6 +125,34 @@ def _client(scheduler: str | None, n_workers: int):
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+@contextmanager
+def _workers_ignore_ctrl_c():
+    """While the local cluster starts its worker processes, which inherit both: SIGINT
+    ignored (a Python started with SIGINT ignored keeps it so, and asyncio then installs
+    no handler) and Dask's logging at errors only. A Ctrl-C in the terminal reaches the
+    whole process group: each worker printed a KeyboardInterrupt traceback, and then a
+    warning for each task the client's shutdown cancelled, under the one line that says
+    the sweep was interrupted. The price: a Ctrl-C in the second or two the cluster
+    takes to start is lost."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    logging = os.environ.get(_WORKER_LOGGING)
+    os.environ[_WORKER_LOGGING] = "error"
+    try:
+        yield
+    finally:
+        if logging is None:
+            del os.environ[_WORKER_LOGGING]
+        else:
+            os.environ[_WORKER_LOGGING] = logging
+        if main:
+            signal.signal(signal.SIGINT, previous)
+
+
+#: read by distributed when a worker process imports it (the workers' only, not ours)
+_WORKER_LOGGING = "DASK_LOGGING__DISTRIBUTED"
 
 
 class _Series(Observer):

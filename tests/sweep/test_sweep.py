@@ -128,3 +128,33 @@ def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, 
         for p in reversed(procs):
             p.terminate()
             p.wait(timeout=60)
+
+
+@pytest.mark.long  # a real sweep on its own cluster: ~15 s, in CI
+def test_ctrl_c_in_the_terminal_stops_a_sweep_with_one_line(fmu_dir, tmp_path, plant_fmu_path,
+                                                           controller_fmu_path):
+    """A terminal's Ctrl-C reaches the whole process group, the Dask workers included:
+    exit 130 and the one line, no worker traceback or task warnings, no process left."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "--samples", "8",
+                             "--stop", "1y", "--quiet", "--no-build", "--out", str(out),
+                             "--fmus", str(fmu_dir)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+    def samples_done() -> bool:
+        path = out / SAMPLES
+        return path.is_file() and bool(path.read_text().strip())
+    _wait_until(samples_done, "a first sample", [proc])  # the workers are busy
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["cosim: interrupted (SIGINT)"], err
+
+    def group_empty() -> bool:  # multiprocessing's resource tracker takes a second or two
+        return not subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True,
+                                  text=True).stdout.strip()
+    _wait_until(group_empty, "the workers to end", [], timeout=30)
