@@ -50,6 +50,7 @@ def test_run_with_a_cache_folder_that_cannot_be_made_warns_and_succeeds(tmp_path
     assert warning.startswith("warning: the spin-up cache was not kept (" + str(blocker))
 
 
+@pytest.mark.long  # three FMU builds: ~10 s, in CI
 def test_builds_started_together_in_one_folder_all_succeed(tmp_path):
     """Three `cosim build` at once into one empty folder (as runs started together do):
     every one succeeds, and the FMUs they leave are whole and up to date."""
@@ -64,6 +65,7 @@ def test_builds_started_together_in_one_folder_all_succeed(tmp_path):
     assert sorted(f.name for f in out.iterdir() if "partial" in f.name) == []
 
 
+@pytest.mark.long  # two FMU builds: ~10 s, in CI
 def test_an_fmu_left_without_its_fmi_layer_is_rebuilt_where_a_compiler_is(tmp_path):
     """An FMU whose sources are current but that lacks our C layer (built where there was
     no compiler, or by an interrupted build before that stopped it) is rebuilt, once."""

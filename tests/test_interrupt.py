@@ -133,6 +133,7 @@ def _compiler_running(pgid: int) -> bool:
     return False
 
 
+@pytest.mark.long  # an FMU build: ~5 s, in CI
 def test_ctrl_c_while_the_fmu_layer_compiles_leaves_no_fmu(tmp_path):
     """A terminal's Ctrl-C reaches the whole process group, the C compiler included. The
     build must stop with exit 130 and write nothing: it used to wait out the build (its
