@@ -82,13 +82,13 @@ def source_files(packages: list[Path]) -> list[Path]:
     return files
 
 
-def interpreter_identity(executable: str | None = None) -> str:
+def interpreter_identity() -> str:
     """The Python an FMU is built for: its folder (a virtual environment is told by where
     its ``python`` lies) and the binary that name resolves to. ``python`` and ``python3``
     of one environment are one interpreter: hashing the name as typed rebuilt the FMUs,
     and so missed the spin-up cache, each time a user switched between ``cosim`` (whose
     script says python3) and ``python -m cosim.cli``."""
-    exe = Path(executable or sys.executable)
+    exe = Path(sys.executable)
     return f"{exe.parent}\n{os.path.realpath(exe)}"
 
 
