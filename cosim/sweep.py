@@ -121,10 +121,23 @@ def _client(scheduler: str | None, n_workers: int):
     client = Client(scheduler or cluster)
     try:
         yield client
+    except BaseException:
+        _quiet_dask_here()  # the shutdown of an interrupted or failed sweep
+        raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _quiet_dask_here() -> None:
+    """Dask's loggers in this process at errors only: after a Ctrl-C the cluster's
+    shutdown warns about workers still busy ("Worker process still alive after 4.0
+    seconds, killing", seen on a loaded machine), noise under the line that reports it."""
+    import logging
+    for name in [n for n in logging.root.manager.loggerDict if n.startswith("distributed")]:
+        logging.getLogger(name).setLevel(logging.ERROR)
+    logging.getLogger("distributed").setLevel(logging.ERROR)
 
 
 @contextmanager

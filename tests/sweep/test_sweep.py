@@ -130,18 +130,20 @@ def test_sweep_on_an_external_cluster_started_with_the_dask_cli(quick, fmu_dir, 
             p.wait(timeout=60)
 
 
-@pytest.mark.long  # a real sweep on its own cluster: ~15 s, in CI
+@pytest.mark.long  # a real sweep on its own cluster: ~25 s, in CI
 def test_ctrl_c_in_the_terminal_stops_a_sweep_with_one_line(fmu_dir, tmp_path, plant_fmu_path,
                                                            controller_fmu_path):
     """A terminal's Ctrl-C reaches the whole process group, the Dask workers included:
-    exit 130 and the one line, no worker traceback or task warnings, no process left."""
+    exit 130 and the one line, no worker traceback or task warnings, no process left.
+    Samples of 31 years keep a worker busy when the signal comes, so the shutdown has to
+    kill it (the nanny's warning, seen in CI)."""
     import os
     import signal
     import subprocess
     import sys
     out = tmp_path / "sweep"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "--samples", "8",
-                             "--stop", "1y", "--quiet", "--no-build", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "--samples", "4",
+                             "--stop", "31y", "--quiet", "--no-build", "--out", str(out),
                              "--fmus", str(fmu_dir)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
