@@ -29,8 +29,9 @@ import ctypes
 import statistics
 import tempfile
 import textwrap
-import time
 from pathlib import Path
+
+from all import median, per_call  # this folder's timing helpers (benchmarks/all.py)
 
 SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -49,16 +50,6 @@ SLAVE = textwrap.dedent('''
         def do_step(self, current_time, step_size):
             return True
 ''')
-
-
-def per_call(f, n: int, repeat: int) -> float:
-    def once():
-        t = time.perf_counter()
-        for _ in range(n):
-            f()
-        return (time.perf_counter() - t) / n
-    once()
-    return statistics.median(once() for _ in range(repeat))
 
 
 def main(argv=None) -> None:
@@ -95,9 +86,10 @@ def main(argv=None) -> None:
             clock[0] += 1.0
         labs = ctypes.CDLL(None).labs
         labs.argtypes, labs.restype = [ctypes.c_long], ctypes.c_long
-        t_step = per_call(step, args.steps, args.repeat)
-        t_get = per_call(lambda: get_real(component, vrs, 1, values), args.steps, args.repeat)
-        t_bare = per_call(lambda: labs(-1), args.steps, args.repeat)
+        t_step = median(lambda: per_call(step, args.steps), args.repeat)
+        t_get = median(lambda: per_call(lambda: get_real(component, vrs, 1, values),
+                                        args.steps), args.repeat)
+        t_bare = median(lambda: per_call(lambda: labs(-1), args.steps), args.repeat)
         slave.terminate()
         slave.freeInstance()
     floor = 2 * t_step + 4 * t_bare
@@ -137,8 +129,8 @@ def ours(args) -> None:
     n = args.steps // 10
     with threadpool_limits(limits=1, user_api="blas"):  # as simulate() runs them
         # interleaved, so that a slow spell hits all three
-        runs = [(per_call(through_fmu, n, 1), per_call(lambda: model.step(Q_pure, day), n, 1),
-                 per_call(lambda: (Q.set(), y.get()), n, 1)) for _ in range(args.repeat)]
+        runs = [(per_call(through_fmu, n), per_call(lambda: model.step(Q_pure, day), n),
+                 per_call(lambda: (Q.set(), y.get()), n)) for _ in range(args.repeat)]
     plant.close()
     fmu, pure, exchange = (statistics.median(r[i] for r in runs) * 1e6 for i in range(3))
     print(f"our plant FMU at level 0, us a step: set Q + fmi2DoStep + get y {fmu:.1f}, the "

@@ -152,11 +152,7 @@ class ReservoirModel:
         forcing = stepper.forcing(Q, dt)
         u, R = state.u, state.R
         rates = self._rates if self._rates_of is R else self._of_R @ R
-        # [events, events of each region, (y_R: not counted)], by the trapezoidal rule
-        counted = np.zeros(len(rates))
-        counted[0] = state.events
-        if state.events_region is not None:
-            counted[1:-1] = state.events_region
+        counted = self._counted(state)  # integrated by the trapezoidal rule below
         # -g = -alpha dt = gamma1 (u_new - u) - gamma2 R* dt: the rate u_t times dt, exactly
         drive_dt, gamma2_dt, half_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt, 0.5 * dt
         minus_g = self._minus_g
@@ -227,11 +223,16 @@ class ReservoirModel:
         return self._outputs.copy() if state is None else self._outputs_of(state)
 
     def _outputs_of(self, s: PlantState) -> np.ndarray:
+        return self._assemble(s.u, self._of_R @ s.R, self._counted(s))
+
+    def _counted(self, s: PlantState) -> np.ndarray:
+        """[events, events of each region, 0]: a row of ``_of_R`` each, the last (y_R)
+        not counted."""
         counted = np.zeros(self._of_R.shape[0])
         counted[0] = s.events
         if s.events_region is not None:
             counted[1:-1] = s.events_region
-        return self._assemble(s.u, self._of_R @ s.R, counted)
+        return counted
 
     def _assemble(self, u: np.ndarray, rates: np.ndarray, counted: np.ndarray) -> np.ndarray:
         """The outputs from u, the rates on R and the counted events (see __init__)."""
