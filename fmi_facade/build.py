@@ -10,7 +10,6 @@ from __future__ import annotations
 import ast
 import hashlib
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -115,10 +114,10 @@ def is_current(fmu: Path, print_: str) -> bool:
     layer, or without it where no C compiler could add it. An FMU left without the layer
     (a machine that had no compiler then; a build whose compiler was interrupted, before
     that stopped the build) is rebuilt once a compiler is there."""
+    from .native import c_compiler
     if fmu_fingerprint(fmu) != print_:
         return False
-    if not sys.platform.startswith("linux") or not (os.environ.get("CC")
-                                                    or shutil.which("cc")):
+    if not sys.platform.startswith("linux") or c_compiler() is None:
         return True
     try:
         with zipfile.ZipFile(fmu) as z:

@@ -31,19 +31,21 @@ class NativeBuildError(RuntimeError):
     """The layer could not be compiled; the message says what is missing."""
 
 
-def _tool(name: str) -> str:
-    found = shutil.which(name) or shutil.which(name, path=str(Path(sys.executable).parent))
-    if not found:
-        raise NativeBuildError(f"{name} not found: install a C compiler (cc) to build the "
-                               f"FMU's binary")
-    return found
+def c_compiler() -> str | None:
+    """The compiler :func:`add_layer` uses: $CC, else cc on PATH or beside this Python;
+    None if there is none."""
+    return os.environ.get("CC") or shutil.which("cc") or \
+        shutil.which("cc", path=str(Path(sys.executable).parent))
 
 
 def add_layer(folder: Path, identifier: str, modules=MODULES) -> Path:
     """Compile the layer as ``folder/<identifier>.so``; pythonfmu's binary must already be
     ``folder/<identifier>_pythonfmu.so``."""
     out = Path(folder) / f"{identifier}.so"
-    cc = os.environ.get("CC") or _tool("cc")
+    cc = c_compiler()
+    if cc is None:
+        raise NativeBuildError("cc not found: install a C compiler (cc) to build the FMU's "
+                               "binary")
     include = sysconfig.get_paths()["include"]
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
            "-fvisibility=hidden", "-o", str(out), str(SOURCE), f"-I{include}",
