@@ -391,10 +391,10 @@ static int start_python(Layer *L, const char *python, const char *lib)
     }
     if (p_Py_IsInitialized())
         return 0; /* another FMU of ours started it in the meantime */
-    /* One BLAS thread unless the host asked otherwise: our products are small, a second
-     * thread only costs wake-ups, and the idle OpenBLAS pool of an interpreter that is never
-     * finalised raced the host's exit (rare "corrupted double-linked list" aborts after a
-     * complete run). Read by OpenBLAS when numpy first loads it. */
+    /* One BLAS thread unless the host asked otherwise: our products are small and a
+     * second thread only costs wake-ups. (The rare exit aborts once blamed on the idle
+     * OpenBLAS pool were pythonfmu's, see release_pythonfmu_guard.) Read by OpenBLAS when
+     * numpy first loads it. */
     setenv("OPENBLAS_NUM_THREADS", "1", 0);
     setenv("OMP_NUM_THREADS", "1", 0);
     PyConfig config;
@@ -511,6 +511,18 @@ static int ensure_python(Layer *L, const char *resources)
 }
 
 /* ----- pythonfmu's binary ------------------------------------------------------------- */
+/* pythonfmu 0.7 keeps its interpreter guard in a static std::shared_ptr and empties it
+ * in a library destructor, finalizePythonInterpreter. At exit the C library runs the C++
+ * static destructors (which free the guard) before the library destructors, so that
+ * function then decrements a count inside the freed block and, if it reads 1, calls
+ * through a vtable read from it: the rare "corrupted double-linked list" aborts and
+ * segfaults at host exit, one chance per loaded copy of the FMU's binary. An exit
+ * handler registered after pythonfmu's statics runs before their destructors: it empties
+ * the pointer while the guard is alive, and both later calls find nothing to release.
+ * dlclose of this layer runs it too; pythonfmu makes a new guard if it is loaded again. */
+static void (*in_finalizePythonInterpreter)(void);
+static void release_pythonfmu_guard(void) { in_finalizePythonInterpreter(); }
+
 static int load_inner(Layer *L)
 {
     if (inner_library)
@@ -539,6 +551,11 @@ static int load_inner(Layer *L)
     BIND(fmi2SetBoolean) BIND(fmi2SetString) BIND(fmi2GetFMUstate) BIND(fmi2SetFMUstate)
     BIND(fmi2FreeFMUstate) BIND(fmi2SerializedFMUstateSize) BIND(fmi2SerializeFMUstate)
     BIND(fmi2DeSerializeFMUstate) BIND(fmi2DoStep)
+    in_finalizePythonInterpreter = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
+    if (in_finalizePythonInterpreter && atexit(release_pythonfmu_guard) != 0) {
+        say(L, fmi2Error, "%s: cannot register an exit handler", COSIM_IDENTIFIER);
+        return -1;
+    }
     inner_library = lib; /* never closed: pythonfmu's statics must outlive every instance */
     return 0;
 }

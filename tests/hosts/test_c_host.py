@@ -47,7 +47,7 @@ def _unpacked(path: Path, tmp: Path) -> Path:
     return out
 
 
-def _run_host(host, fmu_path, tmp, name):
+def _run_host(host, fmu_path, tmp, name, env=None):
     md = fmpy.read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
@@ -55,7 +55,8 @@ def _run_host(host, fmu_path, tmp, name):
     args = [str(host), str(folder), md.coSimulation.modelIdentifier, md.guid, str(STEPS),
             repr(H), ",".join(f"{vr[n]}={v!r}" for n, v in INPUTS[name].items()),
             ",".join(str(vr[n]) for n in outputs)]
-    return subprocess.run(args, capture_output=True, text=True, env={}, timeout=300), outputs
+    return subprocess.run(args, capture_output=True, text=True, env=env or {},
+                          timeout=300), outputs
 
 
 def _fmpy_rows(fmu_path, name, outputs):
