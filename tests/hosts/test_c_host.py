@@ -26,13 +26,16 @@ INPUTS = {
 STEPS, H = 20, 86400.0
 
 
-def _compile(source: Path, tmp_path_factory) -> Path:
+def _compile(source: Path, tmp_path_factory, shared: bool = False) -> Path:
+    """``source`` compiled with the system C compiler: a program, or a shared library."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        pytest.fail("no C compiler: the non-Python host test needs cc or gcc")
-    exe = tmp_path_factory.mktemp("host") / source.stem
-    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(source), "-ldl"], check=True)
-    return exe
+        pytest.fail("no C compiler: the host tests need cc or gcc")
+    out = tmp_path_factory.mktemp("host") / (source.stem + (".so" if shared else ""))
+    flags = ["-shared", "-fPIC"] if shared else []
+    subprocess.run([cc, *flags, "-O1", "-Wall", "-o", str(out), str(source), "-ldl"],
+                   check=True)
+    return out
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ on every run without the layer's exit handler (fmi_facade/native/cosim_fmi2.c) a
 with it."""
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -25,12 +24,8 @@ SHIM = Path(__file__).with_name("freed_reads_one.c")
 
 @pytest.fixture(scope="module")
 def freed_reads_one(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.fail("no C compiler: the exit tests need cc or gcc")
-    out = tmp_path_factory.mktemp("shim") / "freed_reads_one.so"
-    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-o", str(out), str(SHIM)], check=True)
-    return {"LD_PRELOAD": str(out)}
+    """The environment that preloads the shim."""
+    return {"LD_PRELOAD": str(_compile(SHIM, tmp_path_factory, shared=True))}
 
 
 def test_the_shim_leaves_an_ordinary_python_process_alone(freed_reads_one):

@@ -12,7 +12,6 @@ status is compared with FMI 2.0's:
 """
 from __future__ import annotations
 
-import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -20,18 +19,15 @@ from pathlib import Path
 import fmpy
 import pytest
 
+from tests.hosts.test_c_host import _compile
+
 SCRIPT_HOST = Path(__file__).with_name("script_host.c")
 DAY = 86400.0
 
 
 @pytest.fixture(scope="module")
 def script_host(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.fail("no C compiler: the status tests need cc or gcc")
-    exe = tmp_path_factory.mktemp("script_host") / "script_host"
-    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(SCRIPT_HOST), "-ldl"], check=True)
-    return exe
+    return _compile(SCRIPT_HOST, tmp_path_factory)
 
 
 class Fmu:
