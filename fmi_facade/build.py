@@ -34,8 +34,9 @@ GEOMETRY_ENTRY = "resources/geometry.sha256"
 # pythonfmu loads the class from this script; the physics stays in the packages.
 # pythonfmu 0.7's findClass() re-executes the script at every fmi2Instantiate and then
 # releases the module's globals dict, a borrowed reference it does not own. Without the
-# extra reference taken here, the dict is freed after a few instances and the host later
-# crashes in the garbage collector or at exit (seen here: a segfault in pytest's GC).
+# extra reference taken here (one per execution, never released: the script runs once
+# more than pythonfmu releases), the dict is freed after a few instances and the host
+# later crashes in the garbage collector or at exit (seen here: a segfault in pytest's GC).
 SCRIPT = """import fmi_facade.slave as _slave
 
 _slave.hold_reference(globals())  # one per execution: balances pythonfmu's release

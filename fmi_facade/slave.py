@@ -26,9 +26,9 @@ status fmi2Error and the call returns fmi2OK. Log text is escaped for printf (``
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from abc import abstractmethod
-from typing import Any
 
 import numpy as np
 from pythonfmu import Fmi2Slave
@@ -39,7 +39,6 @@ from . import state_blob
 from .variables import VariableTable
 
 PHASES = ("instantiated", "initialization", "step", "terminated", "error")
-_PINNED: list[Any] = []
 
 
 class _Refused(Exception):
@@ -102,8 +101,13 @@ def all_finite(x: np.ndarray) -> bool:
 
 
 def hold_reference(obj) -> None:
-    """Keep one more reference to ``obj`` for the life of the process (see build.py)."""
-    _PINNED.append(obj)
+    """One more reference to ``obj`` that nothing ever releases (see build.py).
+
+    Not a list of them: each entry of a list is released when the list goes (at the
+    latest in Py_Finalize), and pythonfmu has already released those references, so a
+    Python host's exit freed the FMU script's globals and then wrote into the freed dict
+    (found with valgrind: list_dealloc reading a dict it had just freed)."""
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
 class TableSlave(Fmi2Slave):

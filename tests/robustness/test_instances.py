@@ -68,6 +68,47 @@ def test_instantiate_and_free_100_times_in_one_process(fmu, plant_fmu_path,
     assert out["sys_path"][-1] == out["sys_path"][0]
 
 
+SCRIPT_GLOBALS = textwrap.dedent("""
+    import gc, sys
+    import fmpy
+    from cosim.fmu_instance import FmuInstance
+
+    def held_and_count(g):
+        # references that objects hold to g; g's count less the argument and the name g
+        held = 0
+        for holder in gc.get_referrers(g):
+            for x in gc.get_referents(holder):
+                held += x is g
+        return held, sys.getrefcount(g) - 2
+
+    path = sys.argv[1]
+    name = fmpy.read_model_description(path).coSimulation.modelIdentifier
+    for i in range(3):
+        with FmuInstance(path, f"i{i}") as inst:
+            inst.setup(0.0)
+        print(*held_and_count(sys.modules[name].__dict__))
+""")
+
+
+@pytest.mark.parametrize("fmu", ["plant", "controller"])
+def test_the_fmu_scripts_globals_count_every_reference_held(fmu, plant_fmu_path,
+                                                            controller_fmu_path):
+    """pythonfmu 0.7 releases the FMU script's globals at every fmi2Instantiate without
+    owning them (fmi_facade/build.py). Whatever makes up for it must leave the dict's
+    reference count at least the number of references that objects hold to it: with one
+    fewer, the holders' release frees the dict while it is used. A list of extra
+    references failed exactly that (after 1, 2 and 3 instances objects held 3, 4 and 5
+    references to a dict that counted 3) and wrote into the freed dict at interpreter
+    exit."""
+    path = plant_fmu_path if fmu == "plant" else controller_fmu_path
+    r = subprocess.run([sys.executable, "-c", SCRIPT_GLOBALS, str(path)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for line in r.stdout.splitlines():
+        held, count = map(int, line.split())
+        assert held <= count, (held, count)
+
+
 def _started(path, name):
     inst = FmuInstance(path, name)
     inst.setup(0.0)
