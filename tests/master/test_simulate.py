@@ -147,8 +147,6 @@ def test_two_runs_writing_one_cache_entry_at_once_both_succeed(tmp_path):
     """The user cache is shared by runs side by side: two processes writing the same entry
     at the same moment must not share a partial file (each write succeeds, the entry is
     whole)."""
-    import subprocess
-    import sys
     path = tmp_path / "entry"
     write = ("import sys; from cosim.files import atomic_write\n"
              "for _ in range(300): atomic_write(sys.argv[1], sys.argv[2] * 4096, shared=True)")
