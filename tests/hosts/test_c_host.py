@@ -109,16 +109,21 @@ def test_no_crash_at_host_exit_over_many_runs(host, name, runs, plant_fmu_path,
         assert "corrupted" not in r.stderr and "double free" not in r.stderr
 
 
+def _two_fmu_host_args(tmp_path_factory, tmp, *fmu_paths) -> list[str]:
+    """two_fmu_host.c compiled, and its command line for the FMUs unpacked into ``tmp``."""
+    args = [str(_compile(TWO, tmp_path_factory))]
+    for path in fmu_paths:
+        md = fmpy.read_model_description(str(path))
+        args += [str(_unpacked(path, tmp)), md.coSimulation.modelIdentifier, md.guid]
+    return args
+
+
 @pytest.mark.parametrize("runs", RUNS)
 def test_both_fmus_in_one_c_host_exit_cleanly_every_time(tmp_path_factory, tmp_path, runs,
                                                          plant_fmu_path, controller_fmu_path):
     """Two pythonfmu FMUs in one process is where the exit crash lives: left to start and
     finalise Python itself, pythonfmu crashed this host at unload in 9 of 10 runs."""
-    exe = _compile(TWO, tmp_path_factory)
-    args = [str(exe)]
-    for path in (plant_fmu_path, controller_fmu_path):
-        md = fmpy.read_model_description(str(path))
-        args += [str(_unpacked(path, tmp_path)), md.coSimulation.modelIdentifier, md.guid]
+    args = _two_fmu_host_args(tmp_path_factory, tmp_path, plant_fmu_path, controller_fmu_path)
     for run in range(runs):
         r = subprocess.run(args, capture_output=True, text=True, env={}, timeout=300)
         assert r.returncode == 0, (run, r.returncode, r.stderr[-2000:])

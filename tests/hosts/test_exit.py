@@ -14,10 +14,9 @@ import sys
 import textwrap
 from pathlib import Path
 
-import fmpy
 import pytest
 
-from tests.hosts.test_c_host import HOST, TWO, _compile, _run_host, _unpacked
+from tests.hosts.test_c_host import HOST, _compile, _run_host, _two_fmu_host_args
 
 SHIM = Path(__file__).with_name("freed_reads_one.c")
 
@@ -48,10 +47,7 @@ def test_c_host_exit_uses_no_freed_memory(name, plant_fmu_path, controller_fmu_p
 def test_two_fmus_in_one_c_host_exit_using_no_freed_memory(plant_fmu_path, controller_fmu_path,
                                                           tmp_path, tmp_path_factory,
                                                           freed_reads_one):
-    args = [str(_compile(TWO, tmp_path_factory))]
-    for path in (plant_fmu_path, controller_fmu_path):
-        md = fmpy.read_model_description(str(path))
-        args += [str(_unpacked(path, tmp_path)), md.coSimulation.modelIdentifier, md.guid]
+    args = _two_fmu_host_args(tmp_path_factory, tmp_path, plant_fmu_path, controller_fmu_path)
     r = subprocess.run(args, capture_output=True, text=True, env=freed_reads_one, timeout=300)
     assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
 
