@@ -7,10 +7,27 @@ logistic seismicity rate (paper eq:diff2D and eq:SR2D), plain numpy/scipy.
 u in Pa, R in events/s, Q_i in m^3/s of reservoir volume (positive = injection), t in s.
 Outputs (eq:output): the region averages of u over the pressure regions, of R over the
 seismicity region, the reservoir averages of u and R, the cumulative number of events
-N(t) = int R_mean dt (trapezoidal over the sub-steps), and its share from each region,
-N_i(t) = (A_i / A) int y_i dt with y_i the average of R over region i (the pressure
-regions, the seismicity region, then the free remainder if the geometry has one). The
-regions tile the reservoir, so sum_i N_i = N to round-off.
+N(t) = int R_mean dt, and its share from each region, N_i(t) = (A_i / A) int y_i dt with
+y_i the average of R over region i (the pressure regions, the seismicity region, then
+the free remainder if the geometry has one). The regions tile the reservoir, so
+sum_i N_i = N to round-off.
+
+The counts are exact for the rate the plant steps with, u_t piecewise constant (one
+value per node and backward-Euler sub-step, see :mod:`plant_fmu.seismicity`): each
+sub-step integrates R at each node in closed form,
+
+    int_0^dt R dt' = (1/gamma2) log1p( gamma2 R0 dt expm1(g) / g ),   g = alpha dt,
+
+and the counts are the weighted sums of these node integrals (R_mean's and each
+region's (A_i/A) w_i rows). Over a run of sub-steps k from R0 this is the closed form
+
+    E = sum_n w_n (1/gamma2) ln( 1 + gamma2 R0_n sum_k dt e^{A_kn} expm1(g_kn) / g_kn ),
+    A_kn = sum_{j<k} g_jn,
+
+which is convex in the well rates (g is affine in Q, and E a weighted sum of
+log-sum-exps): the optimal-operation work (:mod:`cosim.optimal`) relies on that. (The
+count was the trapezoidal rule over the sub-steps until 2026-12-18: 2e-7 and 1.1e-6
+relative away from the exact one on the 31-year scenarios 1 and 2.)
 
 One call of :meth:`ReservoirModel.step` advances a communication step H with Q held
 constant, in n = ceil(H / max_step) equal backward-Euler sub-steps, so the accuracy does
@@ -31,7 +48,7 @@ from reservoir.geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 from reservoir.parameters import PlantParameters
 
 from .diffusion import ImplicitDiffusion
-from .seismicity import logistic_update
+from .seismicity import logistic_integral, logistic_update
 
 #: A step shorter than this [s] leaves the state as it is: the pressure changes by less
 #: than its round-off, and u_t = du/dt would be round-off divided by a vanishing dt.
@@ -85,10 +102,10 @@ class ReservoirModel:
         if not self.diffusion.dense:  # no dense product that grows with the mesh
             self._of_u, self._of_R = sp.csr_matrix(self._of_u), sp.csr_matrix(self._of_R)
         self._scratch = np.empty(d.n_nodes)  # the step's work arrays (never in a state)
-        self._minus_g = np.empty(d.n_nodes)
+        self._minus_g, self._step_integral = np.empty(d.n_nodes), np.empty(d.n_nodes)
+        #: the rows of ``_of_R`` that are counted: events, then each region's share
+        self._of_events = self._of_R[:-1]
         self._substeps: dict[float, tuple[int, float]] = {}
-        #: the R whose rates (``_of_R @ R``) are ``_rates``: the last step's, reused
-        self._rates_of, self._rates = None, None
         self.m_u = geometry.n_pressure_regions
         self.state = self.initial_state()
 
@@ -141,7 +158,8 @@ class ReservoirModel:
         # the caller, and saturation is by design (plant_fmu.seismicity)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             done = self._sub_steps(state, Q, H, exact_at_zero=False)
-            if not math.isfinite(done[1][self.m_u + 2]):  # maybe g = 0 at a node: seismicity
+            out = done[1]  # R_mean, events: maybe g = 0 or g > ~700 at a node (seismicity)
+            if not (math.isfinite(out[self.m_u + 2]) and math.isfinite(out[self.m_u + 3])):
                 done = self._sub_steps(state, Q, H, exact_at_zero=True)
         return done
 
@@ -151,22 +169,22 @@ class ReservoirModel:
         stepper = self.diffusion.stepper(dt)
         forcing = stepper.forcing(Q, dt)
         u, R = state.u, state.R
-        rates = self._rates if self._rates_of is R else self._of_R @ R
-        counted = self._counted(state)  # integrated by the trapezoidal rule below
         # -g = -alpha dt = gamma1 (u_new - u) - gamma2 R* dt: the rate u_t times dt, exactly
-        drive_dt, gamma2_dt, half_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt, 0.5 * dt
-        minus_g = self._minus_g
+        drive_dt, gamma2_dt = p.gamma2 * p.background_rate * dt, p.gamma2 * dt
+        minus_g, step_integral = self._minus_g, self._step_integral
+        integral = np.zeros_like(R)  # gamma2 int R dt at each node, summed over sub-steps
         for _ in range(n):
             u_new = stepper.step(u, forcing)
             np.subtract(u_new, u, out=minus_g)
             minus_g *= self.gamma1
             minus_g -= drive_dt
+            integral += logistic_integral(R, minus_g, gamma2_dt, exact_at_zero, step_integral)
             R = logistic_update(R, minus_g, gamma2_dt, exact_at_zero, self._scratch)
-            rates_new = self._of_R @ R
-            counted += half_dt * (rates + rates_new)
-            u, rates = u_new, rates_new
+            u = u_new
+        counted = self._counted(state)
+        counted[:-1] += (self._of_events @ integral) / p.gamma2
         new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:-1])
-        return new, self._assemble(u, rates, counted), rates
+        return new, self._assemble(u, self._of_R @ R, counted)
 
     def step(self, Q: np.ndarray, H: float) -> bool:
         """Advance the model's own state; False (state untouched) if it would not be finite.
@@ -174,13 +192,12 @@ class ReservoirModel:
         a non-finite node makes them non-finite."""
         if float(H) < NEGLIGIBLE_STEP:
             return True
-        new, out, rates = self._advance(self._state, np.asarray(Q, float), float(H))
+        new, out = self._advance(self._state, np.asarray(Q, float), float(H))
         i = self.m_u + 1
         if not (math.isfinite(out[i]) and math.isfinite(out[i + 1]) and
                 math.isfinite(out[i + 2])):
             return False
         self._state, self._outputs = new, out
-        self._rates_of, self._rates = new.R, rates
         return True
 
     # ----- outputs (eq:output) -------------------------------------------------------------

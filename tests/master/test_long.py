@@ -29,12 +29,13 @@ def test_full_scenario_through_the_fmus(name, fmu_dir, tmp_path):
     deviations = scenario_deviations(name, summary)
     assert max(deviations.values()) <= SCENARIO_RTOL, deviations
     assert summary["demand_residual_max_relative"] <= 1e-12
-    # events = int R_mean dt: the plant integrates by the trapezoidal rule over its
-    # sub-steps, which are the daily points here (max_step = H), so the recorded R_mean
-    # reproduces the count to round-off
+    # events = int R_mean dt: the plant integrates R exactly over each sub-step (the
+    # daily points here, max_step = H), so the trapezoid of the recorded R_mean carries
+    # its own O(H^2) error: 1.9e-7 (scenario-1) and 1.1e-6 (scenario-2) relative, the
+    # amount the count moved on 2026-12-18 when it stopped being that trapezoid
     R = fmu["plant.R_mean"]
     assert summary["events"] == pytest.approx(np.sum(0.5 * (R[1:] + R[:-1])) * s.step,
-                                              rel=1e-9)
+                                              rel=5e-6)
     # mass: beta h A (u_mean(T) - u_mean(0)) = int sum Q dt, over 31 years
     setup = closed_loop.prepare(s)
     p = setup.plant_params

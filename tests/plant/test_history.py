@@ -61,13 +61,19 @@ def step_ladder(history):
 
 
 def test_event_count_converges_at_first_order_in_the_step(step_ladder):
-    """Backward Euler (the pressure, and the u_t that drives the exact logistic update) is
-    first order, so each halving of H removes about half of the remaining error: the
-    differences between successive counts keep one sign and shrink by a factor 2 (a
-    little more before the asymptotic range, never much less; 1.9 leaves 5 % for it)."""
+    """Backward Euler (the pressure, and the u_t that drives the exact logistic update and
+    the exact count of each sub-step) is the only time-step error, and first order: each
+    halving of H removes about half of the remaining error, so the differences between
+    successive counts keep one sign and shrink by a factor 2 (e = C1 H + C2 H^2: the
+    ratio is 2 (1 + 1.5 (C2/C1) H) + O(H^2), within 10 % of 2 here and closer to 2 at
+    each halving; measured 1.889 and 1.924 for H = 8 to 1 d). The count was the
+    trapezoidal rule over the sub-steps until 2026-12-18, whose H^2 error pushed the
+    ratios above 2 (2.74, 2.43)."""
     differences = -np.diff(step_ladder)
     assert np.all(differences > 0) or np.all(differences < 0)
-    assert np.all(differences[:-1] / differences[1:] > 1.9)
+    ratios = differences[:-1] / differences[1:]
+    assert np.all(np.abs(ratios - 2) < 0.2), ratios
+    assert np.all(np.diff(np.abs(ratios - 2)) < 0), ratios
 
 
 def test_time_step_error_is_negligible_against_the_calibration_tolerance(step_ladder,

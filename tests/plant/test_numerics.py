@@ -5,13 +5,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 from scipy.linalg import eigh
 from scipy.sparse.linalg import eigsh
 from skfem import Basis, ElementTriP1, Functional
 
 from plant_fmu.model import PlantState, ReservoirModel
-from plant_fmu.seismicity import logistic_step
+from plant_fmu.seismicity import logistic_events, logistic_integral, logistic_step
 from reservoir.fem import discretize
 from reservoir.parameters import PlantParameters
 
@@ -135,6 +135,67 @@ def test_logistic_step_matches_ode_solution(u_rate):
     for _ in range(100):  # the exact update composes: 100 steps equal one
         many = logistic_step(many, alpha, p.gamma2, T / 100)
     assert many == pytest.approx(one_step, rel=1e-11)
+
+
+@pytest.mark.parametrize("g", [-50.0, -1.0, -1e-6, 0.0, 1e-6, 1.0, 50.0])
+def test_step_event_count_is_the_integral_of_the_closed_form_rate(g):
+    """int_0^dt R dt' of one sub-step on one node against adaptive quadrature of the
+    closed-form R(t) (seismicity module docstring), to 1e-12 relative, from well below to
+    far above R*; the plant's cheap form (no g = 0) and the exact path both."""
+    p = PlantParameters()
+    dt = p.max_step
+    alpha = g / dt
+    for R0 in np.array([1e-4, 1.0, 30.0, 1e6]) * p.background_rate:
+        def rate(t):
+            if alpha == 0.0:
+                return R0 / (1 + p.gamma2 * R0 * t)
+            return R0 / (np.exp(-alpha * t) - p.gamma2 * R0 * np.expm1(-alpha * t) / alpha)
+
+        exact, err = quad(rate, 0.0, dt, epsabs=0.0, epsrel=1e-13, limit=200)
+        assert err < 1e-13 * exact
+        paths = (True,) if g == 0.0 else (False, True)
+        for exact_at_zero in paths:
+            with np.errstate(invalid="ignore", divide="ignore"):  # the caller silences 0/0
+                got = logistic_integral(np.array([R0]), np.array([-g]), p.gamma2 * dt,
+                                        exact_at_zero)[0] / p.gamma2
+            assert got == pytest.approx(exact, rel=1e-12, abs=0), (R0, exact_at_zero)
+        assert logistic_events(np.array([R0]), np.array([alpha]), p.gamma2, dt)[0] \
+            == pytest.approx(exact, rel=1e-12, abs=0)
+
+
+def test_events_of_a_step_equal_the_closed_form_over_its_sub_steps():
+    """The model's events over one communication step of n sub-steps, and each region's
+    share, against the closed form E = sum_n w_n (1/gamma2) ln(1 + gamma2 R0_n
+    sum_k dt e^{A_kn} expm1(g_kn)/g_kn), A_kn = sum_{j<k} g_jn, with the g_kn of the
+    same backward-Euler pressures, to 1e-12 relative."""
+    model = ReservoirModel()
+    p = model.params
+    Q = np.linspace(-6.0, 3.0, model.n_wells)  # R rises at some nodes, falls at others
+    for _ in range(50):  # a state away from the uniform one
+        assert model.step(Q, p.max_step)
+    s0 = model.state
+    H = 30 * p.max_step + 1234.5  # 31 sub-steps
+    n, dt = model.substeps(H)
+    assert n == 31
+    stepper = model.diffusion.stepper(dt)
+    u, g = s0.u, []
+    for _ in range(n):
+        u_new = stepper.step(u, stepper.forcing(-Q, dt))  # extraction and injection swapped
+        g.append(p.gamma2 * p.background_rate * dt - model.gamma1 * (u_new - u))
+        u = u_new
+    g = np.array(g)
+    assert g.min() < 0 < g.max()
+    A = np.vstack([np.zeros(g.shape[1]), np.cumsum(g, axis=0)[:-1]])
+    per_node = np.log1p(p.gamma2 * s0.R * np.sum(dt * np.exp(A) * np.expm1(g) / g, axis=0)) \
+        / p.gamma2
+    assert model.step(-Q, H)
+    d = model.disc
+    got = model.outputs()[model.events_index:model.events_index + 1 + model.n_event_regions]
+    want = np.concatenate([[d.mean_weights @ per_node],
+                           (d.region_weights * (d.region_area / d.area)[:, None]) @ per_node])
+    previous = np.concatenate([[s0.events], s0.events_region])
+    np.testing.assert_allclose(got - previous, want, rtol=1e-12, atol=0)
+    assert np.array_equal(model.state.u, u)  # the same pressures as the model's
 
 
 def test_a_node_with_g_exactly_zero_takes_the_limit_not_nan():

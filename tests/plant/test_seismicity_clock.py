@@ -43,6 +43,29 @@ def test_sr_identity_holds_at_every_node_to_the_time_stepping_tolerance():
     assert np.log2(coarse / fine) == pytest.approx(2.0, abs=0.3)
 
 
+def test_the_plant_count_satisfies_the_sr_identity_to_round_off():
+    """The plant integrates R exactly over each sub-step, so its counts satisfy the same
+    identity with no time-stepping error: node by node int R dt = R* T + [g1 (u0 - u) -
+    ln(R/R0)] / g2, weighted by the reservoir mean (events) and by each region's
+    (A_i/A) w_i (events_region)."""
+    model = ReservoirModel()
+    p = model.params
+    Q = np.full(model.n_wells, -1.5)
+    Q[::3] = 2.0
+    s0 = model.state
+    T = 0.0
+    for H in (DAY, 10 * DAY, 0.3 * DAY, 100 * DAY, 7 * DAY):  # sub-steps of several sizes
+        assert model.step(Q, H)
+        T += H
+    s = model.state
+    per_node = p.background_rate * T + (model.gamma1 * (s0.u - s.u)
+                                        - np.log(s.R / s0.R)) / p.gamma2
+    d = model.disc
+    assert s.events == pytest.approx(d.mean_weights @ per_node, rel=1e-11)
+    shares = (d.region_weights * (d.region_area / d.area)[:, None]) @ per_node
+    np.testing.assert_allclose(s.events_region, shares, rtol=1e-11)
+
+
 def test_region_shares_add_up_to_the_whole_reservoir_count():
     for geometry in (None, "reservoir/data/groningen-core.toml"):
         model = ReservoirModel(PlantParameters(), geometry)
