@@ -18,9 +18,19 @@ they do not rely on the controller's own sigma and demand_residual outputs.
   events = N(t_end) - N(t0), the whole reservoir (int R_mean dt, the paper's count), and
   per region i its share (A_i/A) int y_i dt (the plant's ``events_region[i]``, which add
   up to ``events``); the seismicity region's rate times time, int y_R dt (trapezoidal
-  over the rows), which is R* t for any region at background, whatever its size.
+  over the rows), which is R* t for any region at background, whatever its size;
+  the pressure limits (:class:`PressureLimits`): the lowest ``u_min`` and the highest
+  ``u_max`` of the plant over every point and when, the largest ``area_below`` (below
+  the plant's u_lower) and ``area_above`` (above u_upper) and when, and ``physical``:
+  false if u_min < u_lower or u_max > u_upper at any point, by more than
+  :data:`LIMIT_TOLERANCE` (1 kPa). P1 elements with a consistent mass matrix have no
+  discrete maximum principle: extraction from a uniform field lifts a few nodes next to
+  the wells by a hair (u_max = 35 MPa + 1.3 Pa after the history's first day from the
+  uniform 35 MPa), which is not the physics the flag is about.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -29,6 +39,83 @@ from reservoir.units import SECONDS_PER_YEAR
 from .observers import Observer, RunInfo
 
 MPA = 1e6
+#: how far [Pa] beyond a pressure limit the field may go and still be ``physical``
+#: (module docstring): far above the scheme's overshoot, far below what a limit means
+LIMIT_TOLERANCE = 1e3
+
+
+class PressureLimits(Observer):
+    """The plant's field against its pressure limits over every row of a run (any run
+    with the plant's ``u_min``, ``u_max``, ``area_below`` and ``area_above`` columns):
+    the extremes, the largest areas beyond the limits, and when (module docstring).
+    ``area`` is the reservoir's [m^2], for the areas as percentages."""
+
+    def __init__(self, u_lower: float, u_upper: float, area: float):
+        self.u_lower, self.u_upper, self.area = float(u_lower), float(u_upper), float(area)
+        self.acc = dict(u_min=math.inf, u_min_t=0.0, u_max=-math.inf, u_max_t=0.0,
+                        below_max=0.0, below_max_t=-1.0, above_max=0.0, above_max_t=-1.0)
+
+    def on_start(self, run: RunInfo) -> None:
+        c = run.column
+        self.columns = [c["time"]] + [c[f"plant.{n}"] for n in
+                                      ("u_min", "u_max", "area_below", "area_above")]
+
+    def on_block(self, k0: int, block: np.ndarray) -> None:
+        a = self.acc
+        t, u_min, u_max, below, above = (block[:, c] for c in self.columns)
+        # the first point of each extreme: a later equal value does not move the time
+        for key, series, pick in (("u_min", u_min, np.argmin), ("u_max", u_max, np.argmax),
+                                  ("below_max", below, np.argmax),
+                                  ("above_max", above, np.argmax)):
+            i = int(pick(series))
+            better = series[i] < a[key] if key == "u_min" else series[i] > a[key]
+            if better:
+                a[key], a[key + "_t"] = float(series[i]), float(t[i])
+
+    def summary(self) -> dict:
+        a, yr = self.acc, SECONDS_PER_YEAR
+
+        def when(key: str) -> dict:
+            t = a[key + "_t"] if a[key + "_t"] >= 0 else None  # -1: never beyond the limit
+            return {"time_s": t, "time_yr": None if t is None else t / yr}
+
+        out = {"u_lower_MPa": self.u_lower / MPA, "u_upper_MPa": self.u_upper / MPA,
+               "u_min_MPa": a["u_min"] / MPA}
+        out.update({f"u_min_{k}": v for k, v in when("u_min").items()})
+        out["u_max_MPa"] = a["u_max"] / MPA
+        out.update({f"u_max_{k}": v for k, v in when("u_max").items()})
+        for side, key in (("below", "below_max"), ("above", "above_max")):
+            out[f"area_{side}_max_km2"] = a[key] / 1e6
+            out[f"area_{side}_max_percent"] = 100 * a[key] / self.area
+            out.update({f"area_{side}_max_{k}": v for k, v in when(key).items()})
+        out["physical"] = not any(_crossed(out, side) for side in ("below", "above"))
+        return out
+
+
+def _crossed(summary: dict, side: str) -> bool:
+    """Whether the run went ``below`` u_lower or ``above`` u_upper by more than
+    :data:`LIMIT_TOLERANCE`, from the summary's entries."""
+    if side == "below":
+        return (summary["u_lower_MPa"] - summary["u_min_MPa"]) * MPA > LIMIT_TOLERANCE
+    return (summary["u_max_MPa"] - summary["u_upper_MPa"]) * MPA > LIMIT_TOLERANCE
+
+
+def limits_warning(summary: dict) -> str | None:
+    """One line for a summary whose run crossed a pressure limit (``physical`` false):
+    how far, when, and the largest share of the field beyond it; None otherwise."""
+    if summary.get("physical", True):
+        return None
+    s, parts = summary, []
+    for side, verb, extreme, limit in (("below", "fell", "u_min", "u_lower"),
+                                       ("above", "rose", "u_max", "u_upper")):
+        value, bound = s[f"{extreme}_MPa"], s[f"{limit}_MPa"]
+        if _crossed(s, side):
+            when = s[f"area_{side}_max_time_yr"]
+            parts.append(f"u {verb} to {value:.4g} MPa ({side} {limit} = {bound:g} MPa) at "
+                         f"{s[f'{extreme}_time_yr']:.1f} y; up to "
+                         f"{s[f'area_{side}_max_percent']:.1f} % of the field was {side} it"
+                         + (f" (at {when:.1f} y)" if when is not None else ""))
+    return "not physical: " + "; ".join(parts)
 
 
 class LoopMetrics(Observer):
@@ -36,12 +123,15 @@ class LoopMetrics(Observer):
 
     def __init__(self, m_u: int, n_wells: int, n_r: int, W: np.ndarray, gamma10: float,
                  R0star: float, transient: float, step: float, t_end: float,
-                 region_names: tuple[str, ...] = ()):
+                 region_names: tuple[str, ...] = (), limits: PressureLimits | None = None):
         self.m_u, self.n_wells, self.n_r = m_u, n_wells, n_r
         self.W = np.asarray(W, float).reshape(n_r, n_wells)
         self.sigma_R_scale = 1.0 / (gamma10 * R0star)
         self.transient, self.step, self.t_end = transient, step, t_end
         self.region_names = tuple(region_names)
+        #: the pressure limits, watched on the same rows (their accumulators are saved
+        #: with these, prefixed ``limits.``)
+        self.limits = limits
         self.first: np.ndarray | None = None
         self.last: np.ndarray | None = None
         self.acc = dict(e_u_max=0.0, e_u_sum=0.0, e_R_max=0.0, e_R_sum=0.0, n_after=0,
@@ -60,8 +150,12 @@ class LoopMetrics(Observer):
         self.events, self.u_mean = c["plant.events"], c["plant.u_mean"]
         self.by_region = [c[f"plant.events_region[{i + 1}]"]
                           for i in range(len(self.region_names))]
+        if self.limits:
+            self.limits.on_start(run)
 
     def on_block(self, k0: int, block: np.ndarray) -> None:
+        if self.limits:
+            self.limits.on_block(k0, block)
         a = self.acc
         if self.first is None:
             self.first = block[0].copy()
@@ -102,11 +196,17 @@ class LoopMetrics(Observer):
 
     def get_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(the accumulators, the first and last rows) for a checkpoint."""
-        return dict(self.acc), {"first": self.first, "last": self.last}
+        acc = dict(self.acc)
+        if self.limits:
+            acc.update({f"limits.{k}": v for k, v in self.limits.acc.items()})
+        return acc, {"first": self.first, "last": self.last}
 
     def set_state(self, acc: dict, rows: dict[str, np.ndarray]) -> None:
         self.acc = {k: int(acc.get(k, 0)) if k.startswith("n_") else float(acc.get(k, 0.0))
                     for k in self.acc}
+        if self.limits:
+            self.limits.acc = {k: float(acc.get(f"limits.{k}", v))
+                               for k, v in self.limits.acc.items()}
         self.first, self.last = rows["first"].copy(), rows["last"].copy()
 
     def summary(self) -> dict:
@@ -140,4 +240,6 @@ class LoopMetrics(Observer):
         }
         if not a["n_after"]:
             out.update({k: None for k in out if "after_transient" in k})
+        if self.limits:
+            out.update(self.limits.summary())
         return out

@@ -48,7 +48,7 @@ from .fmu_instance import FmuInstance
 from .fmus import locate_fmus
 from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
-from .metrics import LoopMetrics
+from .metrics import LoopMetrics, PressureLimits
 from .observers import Dispatch, Observer, Recorder, RunInfo
 from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -148,9 +148,11 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     external = closed_loop.external_samples(setup, start)
     p = setup.controller_params
+    pp = setup.plant_params
     metrics = LoopMetrics(m_u, regions.n, setup.n_r, setup.W, p["gamma10"], p["R0star"],
                           scenario.transient, scenario.step, setup.n_steps * scenario.step,
-                          _event_region_names(setup.geometry))
+                          _event_region_names(setup.geometry),
+                          PressureLimits(pp.u_lower, pp.u_upper, regions.total_area))
     if resume:
         metrics.set_state(*resume.metrics)
     recorder = Recorder(scenario.record_every if record else 0)
@@ -299,8 +301,13 @@ class _SeismicityClock(Observer):
 
 
 def _plant_rate(scenario: Scenario) -> float:
+    return _plant_value(scenario, "background_rate")
+
+
+def _plant_value(scenario: Scenario, name: str) -> float:
+    """A plant parameter of the scenario, or its default."""
     from reservoir.parameters import PlantParameters
-    return float(scenario.plant.get("background_rate", PlantParameters().background_rate))
+    return float(scenario.plant.get(name, getattr(PlantParameters(), name)))
 
 
 def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True,
@@ -330,11 +337,13 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         t, fluxes = history_steps(production, scenario.step, stop, output_regions().n,
                                   start=t0)
     window, recorder = _Window(), Recorder(scenario.record_every)
+    limits = PressureLimits(_plant_value(scenario, "u_lower"), _plant_value(scenario, "u_upper"),
+                            output_regions().total_area)
     clock = [_SeismicityClock(len(t1) - 1, _plant_rate(scenario))] if background else []
     with FmuInstance(plant_path, "plant") as plant:
         master = plant_alone(plant)
         master.initialize(t0, stop, {"plant": scenario.plant}, fed_before_each_step(fluxes)[0])
-        run_plant_alone(master, t, fluxes, [window, recorder, *clock, *observers])
+        run_plant_alone(master, t, fluxes, [window, recorder, limits, *clock, *observers])
         columns, units = master.columns, master.units
     summary = {
         "kind": "history", "scenario": scenario.name, "source": scenario.source,
@@ -345,6 +354,7 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         "events_dec1991_jan2023": window.events(), "events_observed": OBSERVED_EVENTS,
         "u_mean_start_MPa": float(window.first[window.c_u] / 1e6),
         "u_mean_end_MPa": float(window.last[window.c_u] / 1e6),
+        **limits.summary(),
         "wall_time_s": time.perf_counter() - wall,
     }
     return Result(Table(columns, units, recorder.rows()), summary, scenario, None)

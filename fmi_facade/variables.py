@@ -36,6 +36,7 @@ UNITS: dict[str, Unit] = {u.name: u for u in [
     Unit("Pa", {"kg": 1, "m": -1, "s": -2}, (("MPa", 1e-6),)),
     Unit("Pa/s", {"kg": 1, "m": -1, "s": -3}, (("MPa/yr", 1e-6 * SECONDS_PER_YEAR),)),
     Unit("1/Pa", {"kg": -1, "m": 1, "s": 2}, (("1/MPa", 1e6),)),
+    Unit("m2", {"m": 2}, (("km2", 1e-6),)),
     Unit("m2/s", {"m": 2, "s": -1}, (("km2/h", 1e-6 * SECONDS_PER_HOUR),)),
     Unit("m3/s", {"m": 3, "s": -1}, (("m3/d", SECONDS_PER_DAY),
                                      ("Mm3/yr", 1e-6 * SECONDS_PER_YEAR))),

@@ -15,9 +15,9 @@ from fmi_facade import state_blob
 from fmi_facade.slave import TableSlave
 from fmi_facade.variables import POSITIVE, SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
-from reservoir.parameters import PlantParameters
+from reservoir.parameters import PRESSURE_LIMIT_MAX, PlantParameters
 
-from .model import NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
+from .model import LIMIT_OUTPUTS, NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
 
 MODEL_IDENTIFIER = "ReservoirPlant"
 INITIAL_STATE_FILE = "initial_state.bin"
@@ -53,6 +53,14 @@ def plant_table(geometry: Geometry) -> VariableTable:
         Var("density_width_scale", unit="1", start=_P.density_width_scale, min=POSITIVE,
             description="multiplies the width of the event density d(x) (its spatial scale)",
             **par),
+        Var("u_lower", unit="Pa", display_unit="MPa", start=_P.u_lower, min=0.0,
+            max=PRESSURE_LIMIT_MAX, description="lower pressure limit (0 = zero absolute "
+            "pressure): area_below reports the field below it; no effect on the dynamics",
+            **par),
+        Var("u_upper", unit="Pa", display_unit="MPa", start=_P.u_upper, min=0.0,
+            max=PRESSURE_LIMIT_MAX, description="upper pressure limit (default the virgin "
+            "pressure, 35 MPa): area_above reports the field above it; no effect on the "
+            "dynamics; must exceed u_lower", **par),
     ]
     rows += [Var(f"Q[{i + 1}]", causality="input", variability="continuous", unit="m3/s",
                  display_unit="Mm3/yr", start=0.0,
@@ -83,6 +91,22 @@ def plant_table(geometry: Geometry) -> VariableTable:
                  description=f"the share of events from region {name}: (A_i/A) times the "
                              f"time integral of its average seismicity rate", **out)
              for i, name in enumerate(geometry.event_region_names)]
+    rows += [
+        Var("u_min", unit="Pa", display_unit="MPa", initial_depends_on=("initial_pressure",),
+            description="smallest nodal pressure: the minimum of the P1 pressure field",
+            **out),
+        Var("u_max", unit="Pa", display_unit="MPa", initial_depends_on=("initial_pressure",),
+            description="largest nodal pressure: the maximum of the P1 pressure field",
+            **out),
+        Var("area_below", unit="m2", display_unit="km2",
+            initial_depends_on=("initial_pressure", "u_lower"),
+            description="area where the P1 pressure field is below u_lower (exact per "
+                        "triangle; 0 while u_min >= u_lower)", **out),
+        Var("area_above", unit="m2", display_unit="km2",
+            initial_depends_on=("initial_pressure", "u_upper"),
+            description="area where the P1 pressure field is above u_upper (exact per "
+                        "triangle; 0 while u_max <= u_upper)", **out),
+    ]
     return VariableTable(rows)
 
 
@@ -101,7 +125,7 @@ def _geometry_of(raw: bytes) -> Geometry:
     return _BY_DIGEST[digest]
 PARAMETER_NAMES = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
                    "background_rate", "initial_pressure", "refinement", "max_step",
-                   "density_width_scale")
+                   "density_width_scale", "u_lower", "u_upper")
 
 
 class ReservoirPlant(TableSlave):
@@ -127,7 +151,7 @@ class ReservoirPlant(TableSlave):
         first_out = t.vr("y_u[1]")
         g = self.GEOMETRY
         self._out_vrs = t.index_of(range(first_out, first_out + g.n_pressure_regions + 4
-                                         + len(g.event_region_names)))
+                                         + len(g.event_region_names) + len(LIMIT_OUTPUTS)))
         self.model: ReservoirModel | None = None
 
     def _parameters(self) -> PlantParameters:
@@ -178,7 +202,8 @@ class ReservoirPlant(TableSlave):
     def model_arrays(self) -> dict[str, np.ndarray]:
         s = self.model.state
         return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events),
-                "events_region": self.model.outputs()[self.model.events_index + 1:]}
+                "events_region": self.model.outputs()[self.model.events_index + 1:
+                                                      self.model.limits_index]}
 
     def restore_arrays(self, arrays) -> None:
         n = self.model.disc.n_nodes

@@ -29,6 +29,13 @@ log-sum-exps): the optimal-operation work (:mod:`cosim.optimal`) relies on that.
 count was the trapezoidal rule over the sub-steps until 2026-12-18: 2e-7 and 1.1e-6
 relative away from the exact one on the 31-year scenarios 1 and 2.)
 
+The last outputs report the field against the pressure limits of the parameters
+(u_lower, u_upper), which do not enter the dynamics: u_min and u_max, the nodal extremes
+(the exact extremes of the P1 field), and area_below and area_above, the area where the
+P1 field is below u_lower or above u_upper, exact per triangle (:func:`p1_area_below`)
+and computed only when u_min < u_lower or u_max > u_upper (0 otherwise, at the cost of
+the two extremes).
+
 One call of :meth:`ReservoirModel.step` advances a communication step H with Q held
 constant, in n = ceil(H / max_step) equal backward-Euler sub-steps, so the accuracy does
 not depend on H and equal steps reuse one factorisation. The result is computed aside and
@@ -50,6 +57,9 @@ from reservoir.parameters import PlantParameters
 from .diffusion import ImplicitDiffusion
 from .seismicity import logistic_integral, logistic_update
 
+#: the outputs against the pressure limits, after the region shares (module docstring)
+LIMIT_OUTPUTS = ("u_min", "u_max", "area_below", "area_above")
+
 #: A step shorter than this [s] leaves the state as it is: the pressure changes by less
 #: than its round-off, and u_t = du/dt would be round-off divided by a vanishing dt.
 NEGLIGIBLE_STEP = 1e-3
@@ -62,6 +72,26 @@ class PlantState:
     events: float  # cumulative events since the start
     #: cumulative events of each region (A_i/A) int y_i dt; None: zeros
     events_region: np.ndarray | None = None
+
+
+def p1_area_below(corners: np.ndarray, area: np.ndarray, level: float) -> float:
+    """The area where a P1 field is below ``level``: exact, triangle by triangle.
+
+    ``corners`` (3, T) holds the field at each triangle's corners, ``area`` (T,) the
+    triangles' areas. With the corner values sorted, u1 <= u2 <= u3, the part of a
+    triangle below L is 0 for L <= u1, the corner triangle at u1 cut by the level line,
+    (L - u1)^2 / ((u2 - u1)(u3 - u1)) of the area, for u1 < L <= u2, all but the one at
+    u3, 1 - (u3 - L)^2 / ((u3 - u1)(u3 - u2)), for u2 < L < u3, and all for L >= u3 (a
+    triangle flat at L has nothing strictly below it)."""
+    a, b, c = corners
+    lo, hi = np.minimum(a, b), np.maximum(a, b)  # the sorted corners, exactly (no sum)
+    u1, u2, u3 = np.minimum(lo, c), np.maximum(lo, np.minimum(hi, c)), np.maximum(hi, c)
+    with np.errstate(divide="ignore", invalid="ignore"):  # 0/0 only where not selected
+        low = (level - u1) ** 2 / ((u2 - u1) * (u3 - u1))
+        high = 1.0 - (u3 - level) ** 2 / ((u3 - u1) * (u3 - u2))
+    share = np.where(level <= u1, 0.0,
+                     np.where(level <= u2, low, np.where(level < u3, high, 1.0)))
+    return float(area @ share)
 
 
 @lru_cache(maxsize=8)
@@ -107,6 +137,10 @@ class ReservoirModel:
         self._of_events = self._of_R[:-1]
         self._substeps: dict[float, tuple[int, float]] = {}
         self.m_u = geometry.n_pressure_regions
+        mesh = self.disc.mesh.mesh
+        self._triangles = mesh.t  # (3, T) node indices, for the areas below / above limits
+        (x1, x2, x3), (y1, y2, y3) = mesh.p[:, mesh.t]
+        self._triangle_area = 0.5 * np.abs((x2 - x1) * (y3 - y1) - (x3 - x1) * (y2 - y1))
         self.state = self.initial_state()
 
     @property
@@ -222,11 +256,26 @@ class ReservoirModel:
     def n_event_regions(self) -> int:
         return self._of_R.shape[0] - 2
 
+    @property
+    def limits_index(self) -> int:
+        """The index of ``u_min`` in :meth:`outputs` (``u_max``, ``area_below`` and
+        ``area_above`` follow it): after the region shares, the last four."""
+        return self.events_index + 1 + self.n_event_regions
+
     def output_names(self) -> list[str]:
         """The names of :meth:`outputs`, as the FMU declares them."""
         m_u = self.geometry.n_pressure_regions
         return [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]", "u_mean", "R_mean", "events"] \
-            + [f"events_region[{i + 1}]" for i in range(self.n_event_regions)]
+            + [f"events_region[{i + 1}]" for i in range(self.n_event_regions)] \
+            + list(LIMIT_OUTPUTS)
+
+    def area_below(self, u: np.ndarray, level: float) -> float:
+        """The area [m^2] where the P1 field ``u`` is below ``level`` (exact)."""
+        return p1_area_below(u[self._triangles], self._triangle_area, level)
+
+    def area_above(self, u: np.ndarray, level: float) -> float:
+        """The area [m^2] where the P1 field ``u`` is above ``level`` (exact)."""
+        return p1_area_below(-u[self._triangles], self._triangle_area, -level)
 
     @property
     def last_outputs(self) -> np.ndarray:
@@ -235,8 +284,8 @@ class ReservoirModel:
         return self._outputs
 
     def outputs(self, state: PlantState | None = None) -> np.ndarray:
-        """[y_u (m_u), y_R, u_mean, R_mean, events, events_region (one per region)], the
-        FMU's output order."""
+        """[y_u (m_u), y_R, u_mean, R_mean, events, events_region (one per region), u_min,
+        u_max, area_below, area_above], the FMU's output order."""
         return self._outputs.copy() if state is None else self._outputs_of(state)
 
     def _outputs_of(self, s: PlantState) -> np.ndarray:
@@ -253,10 +302,15 @@ class ReservoirModel:
 
     def _assemble(self, u: np.ndarray, rates: np.ndarray, counted: np.ndarray) -> np.ndarray:
         """The outputs from u, the rates on R and the counted events (see __init__)."""
-        m_u = self.m_u
-        out = np.empty(m_u + 4 + self.n_event_regions)
+        m_u, k = self.m_u, self.limits_index
+        out = np.empty(k + len(LIMIT_OUTPUTS))
         of_u = self._of_u @ u
         out[:m_u] = of_u[:m_u]
         out[m_u], out[m_u + 1], out[m_u + 2] = rates[-1], of_u[m_u], rates[0]
-        out[m_u + 3:] = counted[:-1]
+        out[m_u + 3:k] = counted[:-1]
+        p = self.params
+        u_min, u_max = out[k], out[k + 1] = u.min(), u.max()
+        # not (u_min >= u_lower): a NaN field is refused by step() anyway
+        out[k + 2] = self.area_below(u, p.u_lower) if not u_min >= p.u_lower else 0.0
+        out[k + 3] = self.area_above(u, p.u_upper) if not u_max <= p.u_upper else 0.0
         return out

@@ -12,6 +12,11 @@ from dataclasses import dataclass, fields
 from .units import KM, MPA, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 
 
+#: the largest pressure limit accepted [Pa], 1 GPa: the lithostatic pressure some 40 km
+#: down, beyond any reservoir
+PRESSURE_LIMIT_MAX = 1e9
+
+
 @dataclass(frozen=True)
 class PlantParameters:
     #: hydraulic diffusivity c_hy [m^2/s]; paper: 4.4e-2 km^2/h
@@ -35,6 +40,13 @@ class PlantParameters:
     #: multiplies the width of the event density d(x) of the geometry file (its spatial
     #: scale; 1 = as calibrated). An amplitude scale would duplicate gamma1_max.
     density_width_scale: float = 1.0
+    #: lower pressure limit [Pa]; 0 = zero absolute pressure. A limit, not dynamics: the
+    #: plant reports the area of the field below it (``area_below``), the run summaries
+    #: whether it was crossed (``physical``), and cosim.optimal reads it as a bound
+    u_lower: float = 0.0
+    #: upper pressure limit [Pa]; the default initial pressure (35 MPa): no
+    #: re-pressurising above the virgin pressure. Reported like u_lower (``area_above``)
+    u_upper: float = 35.0 * MPA
 
     def __post_init__(self):
         positive = ("diffusivity", "compressibility", "thickness", "gamma1_max", "gamma2",
@@ -50,5 +62,13 @@ class PlantParameters:
         if not (storage > 0 and math.isfinite(1.0 / storage)):
             raise ValueError(f"compressibility * thickness = {storage!r} 1/Pa m makes the "
                              f"source 1/(beta h) overflow")
+        for name in ("u_lower", "u_upper"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= PRESSURE_LIMIT_MAX:
+                raise ValueError(f"{name} must be an absolute pressure in "
+                                 f"0..{PRESSURE_LIMIT_MAX:g} Pa, got {value!r}")
+        if not self.u_lower < self.u_upper:
+            raise ValueError(f"u_lower must be below u_upper, got u_lower = {self.u_lower!r} Pa "
+                             f"and u_upper = {self.u_upper!r} Pa")
         if int(self.refinement) != self.refinement or not 0 <= self.refinement <= 6:
             raise ValueError(f"refinement must be an integer in 0..6, got {self.refinement!r}")

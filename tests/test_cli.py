@@ -28,13 +28,43 @@ def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir
     assert "controller.Q[29]" in names and "controller.D[1]" in names
     assert units[names.index("controller.Q[1]")] == "m3/s"
     assert len(lines) == 2 + 61
+    assert len(names) == 71  # as docs/user-guide.md says
+    assert units[names.index("plant.area_below")] == "m2"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "scenario-1" and summary["steps"] == 60
+    assert summary["physical"] is True and "not physical" not in r.stderr
     for png in ("outputs", "wells", "error_norm", "events"):
         assert (out / f"{png}.png").stat().st_size > 10_000
     (out / "events.png").unlink()
     r = cosim("plot", str(out))
     assert r.returncode == 0 and (out / "events.png").exists()
+
+
+def test_a_run_that_crosses_a_pressure_limit_says_so_in_one_warning_line(tmp_path, fmu_dir):
+    """u_lower = 34 MPa is above the whole spun-up field (about 19 MPa): the run is not
+    physical from its first point, all of the field below the limit."""
+    out = tmp_path / "r"
+    r = cosim("run", "--stop", "30d", "--quiet", "--no-plots", "--set", "plant.u_lower=34e6",
+              "--out", str(out), "--fmus", str(fmu_dir))
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["physical"] is False and s["u_lower_MPa"] == 34.0
+    lines = (out / "results.csv").read_text().splitlines()
+    names = lines[0].split(",")
+    rows = [[float(v) for v in line.split(",")] for line in lines[2:]]
+    u_min = [row[names.index("plant.u_min")] for row in rows]
+    below = [row[names.index("plant.area_below")] for row in rows]
+    assert s["u_min_MPa"] == min(u_min) / 1e6
+    assert s["u_min_time_s"] == rows[u_min.index(min(u_min))][0]
+    assert s["u_min_time_yr"] == pytest.approx(s["u_min_time_s"] / (365.25 * 86400))
+    assert s["area_below_max_km2"] == max(below) / 1e6
+    assert s["area_below_max_percent"] == pytest.approx(100.0, rel=1e-12)  # all of it
+    assert s["area_below_max_time_s"] == 0.0  # from the first point
+    assert s["area_above_max_km2"] == 0.0 and s["area_above_max_time_s"] is None
+    warning, = [line for line in r.stderr.splitlines() if "not physical" in line]
+    assert warning.startswith(f"warning: not physical: u fell to {s['u_min_MPa']:.4g} MPa "
+                              f"(below u_lower = 34 MPa) at ")
+    assert warning.endswith("; up to 100.0 % of the field was below it (at 0.0 y)"), warning
 
 
 def test_run_with_a_cache_folder_that_cannot_be_made_warns_and_succeeds(tmp_path, fmu_dir):

@@ -63,9 +63,12 @@ def test_reference_file_is_well_formed(model_and_fmu):
     np.testing.assert_array_equal(rows[:, 0], np.arange(steps[0] + 1) * steps[1])
     assert np.isfinite(rows).all()
     moving = np.ptp(rows[:, 1:], axis=0) > 0  # the experiment excites the outputs
-    assert moving.sum() >= len(names) - 1 - {"ReservoirPlant": 0,
-                                             "SuperTwistingController": 2}[model], \
-        [n for n, m in zip(names[1:], moving) if not m]  # only demand_residual[2], limit_active
+    # except: the plant's field never falls below u_lower = 0 from 35 MPa in 720 days
+    # (the FMU-vs-model tests cover area_below), the controller's unused demand row and
+    # its rate limit, off by default
+    still = {"ReservoirPlant": {"area_below"},
+             "SuperTwistingController": {"demand_residual[2]", "limit_active"}}[model]
+    assert {n for n, m in zip(names[1:], moving) if not m} <= still
 
 
 def test_csv_round_trips_exactly(tmp_path):

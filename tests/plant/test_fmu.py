@@ -68,6 +68,27 @@ def test_fmu_equals_pure_model(plant_fmu_path):
     np.testing.assert_allclose(got, np.array(want), rtol=1e-12, atol=0)
 
 
+def test_fmu_reports_the_pressure_limits_as_the_pure_model(plant_fmu_path):
+    """u_lower and u_upper set through the FMU, inside the field's range, so that
+    area_below and area_above are both computed: equal to the pure model's."""
+    from dataclasses import replace
+    steps, fluxes = flux_series(60, seed=4)
+    limits = {"u_lower": 34.9e6, "u_upper": 35.05e6}
+    with started(plant_fmu_path, **limits) as fmu:
+        got = run(fmu, steps, fluxes)
+        assert fmu.get(["u_lower", "u_upper"]).tolist() == [34.9e6, 35.05e6]
+    model = ReservoirModel(replace(ReservoirModel().params, **limits))
+    want = []
+    for H, Q in zip(steps, fluxes):
+        model.step(Q, H)
+        want.append(model.outputs())
+        assert want[-1][OUTPUTS.index("u_min")] == model.state.u.min()
+    np.testing.assert_allclose(got, np.array(want), rtol=1e-12, atol=0)
+    below, above = got[:, OUTPUTS.index("area_below")], got[:, OUTPUTS.index("area_above")]
+    assert below.max() > 0 and above.max() > 0
+    assert np.all(below + above <= model.disc.area * (1 + 1e-12))
+
+
 def test_initial_outputs_available_in_initialization_mode(plant_fmu_path):
     fmu = FmuInstance(plant_fmu_path, "init")
     try:

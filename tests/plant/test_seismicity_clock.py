@@ -74,7 +74,7 @@ def test_region_shares_add_up_to_the_whole_reservoir_count():
             model.step(Q, DAY)
         out = model.outputs()
         k = model.events_index
-        by_region = out[k + 1:]
+        by_region = out[k + 1:model.limits_index]
         assert len(by_region) == len(model.geometry.event_region_names)
         assert by_region.sum() == pytest.approx(out[k], rel=1e-12)
         assert np.all(by_region > 0)
