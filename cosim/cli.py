@@ -199,6 +199,35 @@ def _balance_warning(s: dict) -> None:
               f"physical demand is not met", file=sys.stderr)
 
 
+def cmd_optimise(args) -> int:
+    from .cache import default_cache_dir
+    from .durations import parse_duration
+    from .folder import check_writable
+    from .closed_loop import prepare
+    from .optimise import check_can_optimise, optimal_operation, report_lines
+    scenario = load(args)
+    if scenario.kind != "closed-loop":
+        raise ValueError(f"{scenario.name}: only closed-loop scenarios have a demand to meet")
+    block = parse_duration(args.block, "--block") / scenario.step
+    if abs(block - round(block)) > 1e-9 * block or round(block) < 1:
+        raise ValueError(f"--block {args.block}: must be a whole number of steps of "
+                         f"{scenario.step:g} s")
+    budget = parse_duration(args.budget, "--budget")
+    if args.q_max is not None and not (math.isfinite(args.q_max) and args.q_max > 0):
+        raise ValueError(f"--q-max must be a positive number of m3/s, got {args.q_max!r}")
+    check_can_optimise(scenario, prepare(scenario), args.q_max)  # before any folder is made
+    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-optimal"))
+    cache = None if args.no_cache else default_cache_dir().parent / "optimal"
+    result = optimal_operation(scenario, args.q_max, int(round(block)),
+                               not args.no_pressure_limits, budget, cache,
+                               None if args.quiet else _say)
+    result.write(out)
+    for line in report_lines(result.summary):
+        print(line)
+    print(f"  wrote {out}/: schedule.csv, trajectories.csv, optimum.json")
+    return 0
+
+
 def cmd_ssp(args) -> int:
     from .ssp import write_ssp
     scenario = load(args)
@@ -317,8 +346,10 @@ def cmd_report(args) -> int:
     for name in ("scenario-1", "scenario-1-feasible"):
         locate_fmus(args.fmus, not args.no_build, CLOSED_LOOP, announce=_say,
                     geometry=load_scenario(name).geometry)
+    optimal = sorted(p.parent for p in Path("results").glob("*-optimal*/optimum.json")) \
+        if args.optimal is None else [Path(f) for f in args.optimal]
     n = report(out, args.fmus, _levels(args.levels), not args.no_study,
-               workers=args.workers, progress=not args.quiet)
+               workers=args.workers, progress=not args.quiet, optimal=optimal)
     total = sum(n["costs_s"].values())
     print(f"report in {out}/report.md ({total:.0f} s; figures beside it)")
     return 0
@@ -453,6 +484,25 @@ def parser() -> argparse.ArgumentParser:
     _fmu_options(sp)
     sp.set_defaults(func=cmd_ssp)
 
+    op = sub.add_parser("optimise", help="the fewest events any schedule meeting the "
+                                         "physical demand can give: a certified lower "
+                                         "bound, the optimal schedule and the gap")
+    _scenario_options(op)
+    op.add_argument("--q-max", type=float, metavar="Q",
+                    help="well-rate limit |Q_i| <= Q [m3/s] (default: none)")
+    op.add_argument("--block", default="30d",
+                    help="the schedule is constant over blocks of this length, a whole "
+                         "number of steps (default 30d)")
+    op.add_argument("--no-pressure-limits", action="store_true",
+                    help="let u leave [plant.u_lower, plant.u_upper] (default: keep it in)")
+    op.add_argument("--budget", default="10min",
+                    help="wall-clock budget of the optimisation, e.g. 90s, 10min "
+                         "(default 10min)")
+    op.add_argument("--out", help="output folder (default: results/SCENARIO-optimal)")
+    op.add_argument("--no-cache", action="store_true",
+                    help="compute again instead of reusing a cached result")
+    op.set_defaults(func=cmd_optimise)
+
     sw = sub.add_parser("sweep", help="Monte Carlo over the uncertain plant parameters on "
                                       "Dask (local cluster unless --scheduler)")
     _scenario_options(sw)
@@ -518,6 +568,8 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-study", action="store_true", help="skip the rate-limit study")
     rp.add_argument("--workers", type=int, help="workers of the rate-limit study")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.add_argument("--optimal", nargs="*", metavar="DIR",
+                    help="cosim optimise folders to tabulate (default: results/*-optimal*)")
     _fmu_options(rp)
     rp.set_defaults(func=cmd_report)
 

@@ -54,7 +54,10 @@ class _Bar:
 
 
 def report(out: Path, fmus: Path, levels=(0, 1, 2), study: bool = True,
-           limits=None, workers: int | None = None, progress: bool = True) -> dict:
+           limits=None, workers: int | None = None, progress: bool = True,
+           optimal=()) -> dict:
+    """``optimal``: folders written by ``cosim optimise``, read (never recomputed) into
+    the report's optimal-operation table."""
     import cosim
     from .perturbation import perturbation_rate
     from .scenario import load_scenario
@@ -89,10 +92,20 @@ def report(out: Path, fmus: Path, levels=(0, 1, 2), study: bool = True,
         numbers["rate_limit"] = bar.run("rate-limit", lambda: rate_limit_study(
             load_scenario("scenario-1-feasible"), limits or DEFAULT_LIMITS, out / "rate-limit",
             fmus, workers=workers))
+    numbers["optimal"] = [optimal_row(Path(f)) for f in optimal]
     numbers["costs_s"] = bar.costs
     (out / "numbers.json").write_text(json.dumps(numbers, indent=2, default=float) + "\n")
     (out / "report.md").write_text(markdown(numbers))
     return numbers
+
+
+def optimal_row(folder: Path) -> dict:
+    """The figures of one ``cosim optimise`` folder's optimum.json."""
+    s = json.loads((folder / "optimum.json").read_text())
+    keys = ("scenario", "q_max_m3_per_s", "pressure_limits_MPa", "block_steps", "bound",
+            "bound_kind", "optimum", "gap_relative", "u_min_MPa", "u_max_MPa",
+            "pressure_violation_MPa", "stopped_by_budget")
+    return {"folder": str(folder), **{k: s[k] for k in keys}}
 
 
 def _kept(s: dict) -> dict:
@@ -347,6 +360,17 @@ def markdown(n: dict) -> str:
         lines.append(f"\nUncontrolled {st['uncontrolled_events']:.1f}, R* t "
                      f"{st['background_events']:.1f}, no limit {st['unlimited'].get('events', 0):.1f}"
                      f", paper-literal scenario-1 {(st['reference'] or {}).get('events', 0):.1f}.")
+    if n.get("optimal"):
+        lines += ["", "## Optimal operation (read from cosim optimise)", "",
+                  "| scenario | Q_max [m³/s] | pressure limits [MPa] | lower bound | optimum | "
+                  "gap | u min..max [MPa] |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for o in n["optimal"]:
+            lim = o["pressure_limits_MPa"]
+            lines.append(
+                f"| {o['scenario']} | {o['q_max_m3_per_s'] or 'none'} | "
+                f"{f'{lim[0]:g}..{lim[1]:g}' if lim else 'none'} | {o['bound']:.1f} "
+                f"({o['bound_kind']}) | {o['optimum']:.1f} | {100 * o['gap_relative']:.1f} % | "
+                f"{o['u_min_MPa']:.1f}..{o['u_max_MPa']:.1f} |")
     lines += ["", "## Cost of each part", "", "| part | wall time [s] |", "| --- | --- |"]
     lines += [f"| {k} | {v:.1f} |" for k, v in n["costs_s"].items()]
     lines += ["", "Figures: fig-uvalidation.png, fig-validation.png, SCENARIO/outputs.png "

@@ -186,3 +186,15 @@ def test_fmi_facade_knows_no_particular_fmu_nor_the_master():
     forbidden = ("plant_fmu", "controller_fmu", "signals_fmu", "cosim")
     bad = offending(["fmi_facade"], forbidden)
     assert not bad, report(f"fmi_facade must not import {', '.join(forbidden)}", bad)
+
+
+def test_the_optimal_operation_numerics_import_no_fmi_code_and_no_master():
+    """cosim/optimal is pure numerics on the plant model: no FMI library, no FMI layer,
+    and nothing of the master around it (the command, cosim/optimise.py, is the glue)."""
+    optimal = [i for i in imports("cosim") if i.file.startswith("cosim/optimal/")]
+    assert optimal, "no imports found in cosim/optimal"
+    bad = [i for i in optimal if i.top in ("fmi_facade", "controller_fmu") + FMI_LIBRARIES
+           or (i.top == "cosim" and not i.module.startswith("cosim.optimal"))
+           or i.module.startswith("plant_fmu") and i.module != "plant_fmu.model"]
+    assert not bad, report("cosim/optimal may import numpy, scipy and plant_fmu.model only",
+                           bad)

@@ -1,0 +1,222 @@
+"""``cosim optimise``: how few events the wells can give while the demand is met.
+
+For a scenario whose demand is the physical one (one row, W = 1: sum_i Q_i = D at every
+step) this computes, on the scenario's own plant, mesh and spun-up start:
+
+  * certified lower bounds (cosim.optimal.bound): the per-step Jensen dual for every
+    schedule that meets the demand; with the pressure limits, its boxed form; with a
+    well-rate limit, the linearisation of the convex count at the optimum over the box;
+  * the optimal schedule in blocks of whole steps (cosim.optimal.schedule), and its gap
+    to the best bound;
+  * the schedule replayed through the plant model (ReservoirModel, as the FMU steps it):
+    the region pressures and rates a scenario can follow, and the events again, which
+    must agree with the functional.
+
+Results are files: ``schedule.csv`` (the daily Q a scenario can replay), ``trajectories.csv``
+(the replay's outputs at every step) and ``optimum.json`` (bounds, optimum, gap, limits,
+timings). They are cached per input in the user's cache folder, like the spin-up.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from plant_fmu.model import ReservoirModel
+from reservoir.units import SECONDS_PER_YEAR
+
+from . import signals
+from .closed_loop import prepare
+from .files import atomic_write
+from .optimal import bound as bounds
+from .optimal.problem import coarse_problem, problem_for
+from .optimal.schedule import optimise
+from .scenario import Scenario, ScenarioError
+from .table import Table
+
+MPA = 1e6
+_VERSION = "optimal-v1"
+
+
+@dataclass
+class Operation:
+    """The answer of :func:`optimal_operation`; ``summary`` is optimum.json."""
+
+    summary: dict
+    schedule: Table  # time [s since the start], Q[1..n] [m^3/s]
+    trajectories: Table  # the replay's plant outputs at every step
+
+    def write(self, folder: Path) -> Path:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self.schedule.to_csv(folder / "schedule.csv")
+        self.trajectories.to_csv(folder / "trajectories.csv")
+        atomic_write(folder / "optimum.json", json.dumps(self.summary, indent=1) + "\n")
+        return folder
+
+    @classmethod
+    def read(cls, folder: Path) -> "Operation":
+        folder = Path(folder)
+        return cls(json.loads((folder / "optimum.json").read_text()),
+                   Table.from_csv(folder / "schedule.csv"),
+                   Table.from_csv(folder / "trajectories.csv"))
+
+
+def demand_of(scenario: Scenario, setup) -> np.ndarray:
+    """(K,) sum_r D_r of each communication step [m^3/s] (the master's samples)."""
+    return signals.demand(scenario.demand, setup.production, setup.t0 + setup.t_rel[:-1],
+                          setup.step).sum(axis=1)
+
+
+def check_can_optimise(scenario: Scenario, setup, q_max: float | None = None) -> None:
+    """Refuse, naming why, a scenario whose demand is not the physical one, or a well-rate
+    limit under which the wells cannot meet it."""
+    W = setup.W
+    if W.shape[0] != 1 or not np.all(W == 1.0):
+        raise ScenarioError(
+            f"{scenario.name}: cosim optimise needs the physical demand sum_i Q_i = D: one "
+            f"demand row over all wells with W = 1 ([weights] method = \"ones\"); this "
+            f"scenario's W has {W.shape[0]} row(s) and entries from {W.min():.3g} to "
+            f"{W.max():.3g}")
+    if q_max is not None:
+        need = float(np.abs(demand_of(scenario, setup)).max())
+        if need > W.shape[1] * q_max:
+            raise ScenarioError(
+                f"{scenario.name}: Q_max = {q_max:g} m3/s cannot meet the demand: "
+                f"{W.shape[1]} wells give {W.shape[1] * q_max:g} m3/s at most, the demand "
+                f"needs {need:.4g} m3/s")
+
+
+def _key(scenario: Scenario, setup, options: dict) -> str:
+    import scipy
+    h = hashlib.sha256(json.dumps({"scenario": scenario.to_json(), "options": options,
+                                   "numpy": np.__version__, "scipy": scipy.__version__,
+                                   "version": _VERSION}, sort_keys=True, default=str).encode())
+    root = Path(__file__).resolve().parents[1]
+    for folder in ("cosim/optimal", "plant_fmu", "reservoir"):
+        for f in sorted((root / folder).glob("*.py")):
+            h.update(f.name.encode() + f.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()
+
+
+def optimal_operation(scenario: Scenario, q_max: float | None = None, block_steps: int = 30,
+                      pressure_limits: bool = True, budget_s: float = 600.0,
+                      cache_dir: Path | None = None, say=None) -> Operation:
+    """Bound, optimum and replay for ``scenario`` (see the module docstring). ``say``: a
+    callable for progress lines; ``cache_dir``: where results are kept (None: nowhere)."""
+    say = say or (lambda text: None)
+    setup = prepare(scenario)
+    check_can_optimise(scenario, setup, q_max)
+    p = setup.plant_params
+    limits = (p.u_lower, p.u_upper) if pressure_limits else None
+    options = dict(q_max=q_max, block_steps=block_steps, limits=limits, budget_s=budget_s)
+    key = _key(scenario, setup, options) if cache_dir is not None else None
+    if key is not None:
+        try:
+            return Operation.read(Path(cache_dir) / f"optimal-{key}")
+        except (OSError, ValueError, KeyError):
+            pass
+    from .simulation import _blas, _spin_up
+    wall = time.perf_counter()
+    with _blas(1):  # one BLAS thread: small products, and threads only contend here
+        spin = _spin_up(setup, "inprocess", None, None)
+        model = ReservoirModel(p, setup.geometry)
+        D = demand_of(scenario, setup)
+        problem = problem_for(model, spin.state, D, setup.step, setup.t0)
+        say("lower bound ...")
+        demand, _ = bounds.demand_bound(problem)
+        found = [dict(kind="demand", value=demand.value, covers=demand.covers,
+                      dual_gap=demand.primal - demand.value, residual_Pa=demand.residual)]
+        if limits:
+            limited, _ = bounds.pressure_bound(problem, *limits, budget_s=budget_s / 6)
+            found.append(dict(kind="pressure", value=limited.value, covers=limited.covers,
+                              residual_Pa=limited.residual))
+        say(f"optimal schedule (budget {budget_s:g} s) ...")
+        coarse = coarse_problem(model, spin.state, D, setup.step, block_steps) \
+            if problem.n_steps >= 2 * block_steps else None
+        best = optimise(problem, block_steps, q_max, limits, budget_s, coarse=coarse)
+        if q_max is not None:
+            lin = bounds.linearised(problem, best.events, best.Q, best.grad, q_max)
+            found.append(dict(kind="linearised", value=lin.value, covers=lin.covers))
+        say("replay through the plant model ...")
+        trajectories, replayed = replay(model, spin.state, best.Q, setup.step)
+    lower = max(found, key=lambda b: b["value"])
+    summary = dict(
+        scenario=scenario.name, steps=problem.n_steps, step_s=setup.step,
+        block_steps=block_steps, q_max_m3_per_s=q_max,
+        pressure_limits_MPa=[limits[0] / MPA, limits[1] / MPA] if limits else None,
+        bound=lower["value"], bound_kind=lower["kind"], bound_covers=lower["covers"],
+        bounds=found, optimum=best.events, gap_relative=(best.events - lower["value"])
+        / lower["value"], optimum_replayed=replayed,
+        replay_agreement_relative=abs(replayed - best.events) / best.events,
+        u_min_MPa=best.u_min / MPA, u_max_MPa=best.u_max / MPA,
+        pressure_violation_MPa=None if limits is None else best.violation_MPa,
+        well_rate_max_m3_per_s=float(np.abs(best.Q).max()),
+        demand_residual_max_relative=float(np.max(np.abs(best.Q.sum(axis=1) - D))
+                                           / max(np.abs(D).max(), 1e-300)),
+        iterations=best.iterations, evaluations=best.evaluations,
+        stopped_by_budget=best.stopped_by_budget, budget_s=budget_s,
+        wall_time_s=time.perf_counter() - wall)
+    t = setup.step * np.arange(problem.n_steps)
+    n = problem.n_wells
+    schedule = Table(["time"] + [f"Q[{i + 1}]" for i in range(n)], ["s"] + ["m3/s"] * n,
+                     np.column_stack([t, best.Q]))
+    result = Operation(summary, schedule, trajectories)
+    if key is not None:
+        try:
+            result.write(Path(cache_dir) / f"optimal-{key}")
+        except OSError:
+            pass  # a cache that cannot be kept is slower, not wrong
+    return result
+
+
+def replay(model: ReservoirModel, state, Q: np.ndarray, H: float) -> tuple[Table, float]:
+    """The plant model stepped under Q from ``state``: its outputs at every step (time
+    since the start) and the events counted over the schedule."""
+    model.state = state
+    names = model.output_names()
+    rows = np.empty((Q.shape[0] + 1, len(names) + 1))
+    rows[0] = [0.0, *model.outputs()]
+    for k in range(Q.shape[0]):
+        if not model.step(Q[k], H):
+            raise FloatingPointError(f"the plant gives non-finite values at step {k + 1}")
+        rows[k + 1, 0] = (k + 1) * H
+        rows[k + 1, 1:] = model.last_outputs
+    events = float(rows[-1, 1 + names.index("events")] - rows[0, 1 + names.index("events")])
+    from plant_fmu.fmu import plant_table
+    units = {v.name: v.unit for v in plant_table(model.geometry).rows}
+    return Table(["time"] + names, ["s"] + [units.get(nm, "") for nm in names], rows), events
+
+
+def report_lines(s: dict) -> list[str]:
+    """The command line's printout of optimum.json."""
+    limits = []
+    if s["q_max_m3_per_s"] is not None:
+        limits.append(f"|Q_i| <= {s['q_max_m3_per_s']:g} m3/s")
+    if s["pressure_limits_MPa"]:
+        lo, hi = s["pressure_limits_MPa"]
+        limits.append(f"{lo:g} <= u <= {hi:g} MPa")
+    lines = [f"{s['scenario']}: {s['steps']} steps of {s['step_s'] / 86400:g} d, sum_i Q_i = D "
+             f"at every step, {s['block_steps']}-step blocks"
+             + (", " + ", ".join(limits) if limits else ", no other limit")]
+    for b in s["bounds"]:
+        lines.append(f"  lower bound ({b['kind']}): {b['value']:.1f} events, for {b['covers']}")
+    lines.append(f"  optimal schedule: {s['optimum']:.1f} events (replayed through the plant "
+                 f"model: {s['optimum_replayed']:.1f}, relative difference "
+                 f"{s['replay_agreement_relative']:.1g})")
+    lines.append(f"  gap to the bound: {100 * s['gap_relative']:.1f} % "
+                 f"({s['optimum'] - s['bound']:.1f} events)")
+    where = ""
+    if s["pressure_violation_MPa"] is not None:
+        where = (f"; outside the limits by {s['pressure_violation_MPa']:.2g} MPa at most"
+                 if s["pressure_violation_MPa"] > 1e-3 else "; within the limits")
+    lines.append(f"  u from {s['u_min_MPa']:.2f} to {s['u_max_MPa']:.2f} MPa{where}; largest "
+                 f"|Q| {s['well_rate_max_m3_per_s']:.3g} m3/s; {s['evaluations']} evaluations "
+                 f"in {s['wall_time_s']:.0f} s" + (" (stopped by the budget)"
+                                                   if s["stopped_by_budget"] else ""))
+    return lines

@@ -1,0 +1,75 @@
+"""``cosim optimise`` as a user runs it, and the files it writes, checked against the
+plant: the schedule meets the demand, the replay's events are the optimum's."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from cosim.optimise import Operation, optimal_operation
+from cosim.scenario import load_scenario
+from cosim.table import Table
+from tests.test_cli import cosim
+
+DAYS = 86400.0
+
+
+def test_optimise_prints_bound_optimum_and_gap_and_writes_a_replayable_schedule(tmp_path):
+    out = tmp_path / "opt"
+    r = cosim("optimise", "scenario-1-feasible", "--stop", "90d", "--q-max", "10",
+              "--budget", "40s", "--out", str(out), "--no-cache", "--quiet")
+    assert r.returncode == 0, r.stderr
+    for words in ("lower bound (demand)", "lower bound (pressure)",
+                  "lower bound (linearised)", "optimal schedule", "gap to the bound"):
+        assert words in r.stdout
+    s = json.loads((out / "optimum.json").read_text())
+    assert s["bound"] <= s["optimum"] and 0 <= s["gap_relative"] < 0.05
+    assert s["bound"] == max(b["value"] for b in s["bounds"])
+    Q = Table.from_csv(out / "schedule.csv")
+    wells = Q.columns(Q.matching("Q"))
+    assert wells.shape == (90, 29) and np.abs(wells).max() <= 10.0 + 1e-9
+    setup_demand = _demand("scenario-1-feasible", 90)
+    np.testing.assert_allclose(wells.sum(axis=1), setup_demand, rtol=1e-12, atol=1e-12)
+    traj = Table.from_csv(out / "trajectories.csv")
+    assert len(traj) == 91
+    events = traj["events"][-1] - traj["events"][0]
+    assert abs(events - s["optimum"]) <= 1e-9 * s["optimum"]  # the replay counts the same
+    assert abs(traj["u_min"].min() - 1e6 * s["u_min_MPa"]) <= 1e-9 * 35e6
+
+
+def _demand(name: str, days: int) -> np.ndarray:
+    from cosim import signals
+    from cosim.closed_loop import prepare
+    sc = load_scenario(name).with_options(duration=days * DAYS)
+    setup = prepare(sc)
+    return signals.demand(sc.demand, setup.production, setup.t0 + setup.t_rel[:-1],
+                          setup.step).sum(axis=1)
+
+
+def test_a_scenario_whose_demand_is_not_physical_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "never"
+    r = cosim("optimise", "scenario-1", "--stop", "30d", "--out", str(out))
+    assert r.returncode == 1
+    assert r.stderr.count("\n") == 1 and "physical demand" in r.stderr
+    assert not out.exists()
+
+
+def test_bad_options_are_refused_in_one_line(tmp_path):
+    for args in (["--block", "36h"], ["--q-max", "-1"], ["--budget", "soon"],
+                 ["--q-max", "0.01"]):
+        r = cosim("optimise", "scenario-1-feasible", "--stop", "60d", "--out",
+                  str(tmp_path / "x"), "--no-cache", *args)
+        assert r.returncode == 1 and r.stderr.count("\n") == 1, (args, r.stderr)
+
+
+def test_a_cached_result_is_the_computed_one(tmp_path):
+    scenario = load_scenario("scenario-1-feasible").with_options(duration=60 * DAYS)
+    first = optimal_operation(scenario, None, 30, True, 20.0, tmp_path)
+    again = optimal_operation(scenario, None, 30, True, 20.0, tmp_path)
+    assert again.summary == json.loads(json.dumps(first.summary))
+    np.testing.assert_array_equal(again.schedule.rows, first.schedule.rows)
+    other = optimal_operation(scenario, 20.0, 30, True, 20.0, tmp_path)
+    assert other.summary["q_max_m3_per_s"] == 20.0  # another input, another entry
+    assert len(list(tmp_path.glob("optimal-*"))) == 2
+    assert Operation.read(next(tmp_path.glob("optimal-*"))).summary["scenario"] \
+        == "scenario-1-feasible"
