@@ -2,6 +2,7 @@
 without and with the pressure limits, for a scenario whose demand is physical (W = 1).
 
     python benchmarks/optimal_table.py [SCENARIO] [--budget 150] [--limits none,30,10,3,1]
+                                       [--pressure both|on|off]
 
 Each row is one ``cosim optimise`` computation (cosim.optimise.optimal_operation), not
 cached here, so the figures are measured now; it prints the machine, date and commit.
@@ -26,6 +27,8 @@ def main() -> None:
     ap.add_argument("scenario", nargs="?", default="scenario-1-feasible")
     ap.add_argument("--budget", type=float, default=150.0, help="seconds per optimum")
     ap.add_argument("--limits", default="none,30,10,3,1")
+    ap.add_argument("--pressure", choices=["both", "on", "off"], default="both",
+                    help="rows without, with, or without and with the pressure limits")
     args = ap.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
@@ -36,7 +39,7 @@ def main() -> None:
           "u min..max [MPa] | wall [s] |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     scenario = load_scenario(args.scenario)
-    for limited in (False, True):
+    for limited in {"both": (False, True), "on": (True,), "off": (False,)}[args.pressure]:
         for q in args.limits.split(","):
             q_max = None if q == "none" else float(q)
             s = optimal_operation(scenario, q_max, 30, limited, args.budget).summary

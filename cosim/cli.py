@@ -216,11 +216,18 @@ def cmd_optimise(args) -> int:
     if args.q_max is not None and not (math.isfinite(args.q_max) and args.q_max > 0):
         raise ValueError(f"--q-max must be a positive number of m3/s, got {args.q_max!r}")
     check_can_optimise(scenario, prepare(scenario), args.q_max)  # before any folder is made
-    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-optimal"))
+    out = Path(args.out or Path("results") / f"{scenario.name}-optimal")
+    made = not out.exists()
+    check_writable(out)
     cache = None if args.no_cache else default_cache_dir().parent / "optimal"
-    result = optimal_operation(scenario, args.q_max, int(round(block)),
-                               not args.no_pressure_limits, budget, cache,
-                               None if args.quiet else _say)
+    try:
+        result = optimal_operation(scenario, args.q_max, int(round(block)),
+                                   not args.no_pressure_limits, budget, cache,
+                                   None if args.quiet else _say)
+    except BaseException:
+        if made and not any(out.iterdir()):
+            out.rmdir()  # the folder was made here for this run's files only
+        raise
     result.write(out)
     for line in report_lines(result.summary):
         print(line)

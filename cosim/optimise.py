@@ -5,7 +5,8 @@ step) this computes, on the scenario's own plant, mesh and spun-up start:
 
   * certified lower bounds (cosim.optimal.bound): the per-step Jensen dual for every
     schedule that meets the demand; with the pressure limits, its boxed form; with a
-    well-rate limit, the linearisation of the convex count at the optimum over the box;
+    well-rate limit, the linearisation of the convex count at the optimum over the box,
+    and with both, that of the Lagrangian over the block schedules;
   * the optimal schedule in blocks of whole steps (cosim.optimal.schedule), and its gap
     to the best bound;
   * the schedule replayed through the plant model (ReservoirModel, as the FMU steps it):
@@ -32,6 +33,7 @@ from reservoir.units import SECONDS_PER_YEAR
 from . import signals
 from .closed_loop import prepare
 from .files import atomic_write
+from .metrics import LIMIT_TOLERANCE
 from .optimal import bound as bounds
 from .optimal.problem import coarse_problem, problem_for
 from .optimal.schedule import optimise
@@ -143,6 +145,11 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
         if q_max is not None:
             lin = bounds.linearised(problem, best.events, best.Q, best.grad, q_max)
             found.append(dict(kind="linearised", value=lin.value, covers=lin.covers))
+        if q_max is not None and limits:
+            L, grad_L = bounds.lagrangian(problem, best.Q, best.multipliers, limits)
+            lag = bounds.linearised(problem, L, best.Q, grad_L, q_max, block_steps,
+                                    f" and {limits[0] / MPA:g} <= u <= {limits[1] / MPA:g} MPa")
+            found.append(dict(kind="lagrangian", value=lag.value, covers=lag.covers))
         say("replay through the plant model ...")
         trajectories, replayed = replay(model, spin.state, best.Q, setup.step)
     lower = max(found, key=lambda b: b["value"])
@@ -155,6 +162,9 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
         / lower["value"], optimum_replayed=replayed,
         replay_agreement_relative=abs(replayed - best.events) / best.events,
         u_min_MPa=best.u_min / MPA, u_max_MPa=best.u_max / MPA,
+        u_lower_MPa=p.u_lower / MPA, u_upper_MPa=p.u_upper / MPA,
+        physical=bool(best.u_min >= p.u_lower - LIMIT_TOLERANCE
+                      and best.u_max <= p.u_upper + LIMIT_TOLERANCE),
         pressure_violation_MPa=None if limits is None else best.violation_MPa,
         well_rate_max_m3_per_s=float(np.abs(best.Q).max()),
         demand_residual_max_relative=float(np.max(np.abs(best.Q.sum(axis=1) - D))
@@ -193,6 +203,10 @@ def replay(model: ReservoirModel, state, Q: np.ndarray, H: float) -> tuple[Table
     return Table(["time"] + names, ["s"] + [units.get(nm, "") for nm in names], rows), events
 
 
+def _events(x: float) -> str:
+    return f"{x:.1f}" if abs(x) >= 100 else f"{x:.4g}"
+
+
 def report_lines(s: dict) -> list[str]:
     """The command line's printout of optimum.json."""
     limits = []
@@ -205,12 +219,13 @@ def report_lines(s: dict) -> list[str]:
              f"at every step, {s['block_steps']}-step blocks"
              + (", " + ", ".join(limits) if limits else ", no other limit")]
     for b in s["bounds"]:
-        lines.append(f"  lower bound ({b['kind']}): {b['value']:.1f} events, for {b['covers']}")
-    lines.append(f"  optimal schedule: {s['optimum']:.1f} events (replayed through the plant "
-                 f"model: {s['optimum_replayed']:.1f}, relative difference "
+        lines.append(f"  lower bound ({b['kind']}): {_events(b['value'])} events, for "
+                     f"{b['covers']}")
+    lines.append(f"  optimal schedule: {_events(s['optimum'])} events (replayed through the "
+                 f"plant model: {_events(s['optimum_replayed'])}, relative difference "
                  f"{s['replay_agreement_relative']:.1g})")
-    lines.append(f"  gap to the bound: {100 * s['gap_relative']:.1f} % "
-                 f"({s['optimum'] - s['bound']:.1f} events)")
+    lines.append(f"  gap to the bound: {100 * s['gap_relative']:.2g} % "
+                 f"({s['optimum'] - s['bound']:.2g} events)")
     where = ""
     if s["pressure_violation_MPa"] is not None:
         where = (f"; outside the limits by {s['pressure_violation_MPa']:.2g} MPa at most"
@@ -219,4 +234,9 @@ def report_lines(s: dict) -> list[str]:
                  f"|Q| {s['well_rate_max_m3_per_s']:.3g} m3/s; {s['evaluations']} evaluations "
                  f"in {s['wall_time_s']:.0f} s" + (" (stopped by the budget)"
                                                    if s["stopped_by_budget"] else ""))
+    if not s["physical"]:
+        lines.append(f"  NOT PHYSICAL: u leaves [{s['u_lower_MPa']:g}, {s['u_upper_MPa']:g}] MPa "
+                     f"(plant.u_lower, plant.u_upper); the events of such a schedule are not "
+                     f"a result" + (" (--no-pressure-limits)" if not s["pressure_limits_MPa"]
+                                    else ""))
     return lines

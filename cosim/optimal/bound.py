@@ -169,6 +169,22 @@ def _boxed_inner(p: Problem, r: _Relaxed, mu: np.ndarray, theta_lo: np.ndarray,
     return ln_sigma, G
 
 
+def check_limits(p: Problem, u_lower: float, u_upper: float) -> None:
+    """Refuse limits that no schedule meeting the demand can keep: the start outside them,
+    or a mean pressure (fixed by the demand) that leaves them."""
+    MPa = 1e6
+    if p.u0.min() < u_lower or p.u0.max() > u_upper:
+        raise ValueError(f"the start pressure ({p.u0.min() / MPa:.3f} to {p.u0.max() / MPa:.3f}"
+                         f" MPa) lies outside the pressure limits [{u_lower / MPa:g}, "
+                         f"{u_upper / MPa:g}] MPa")
+    mean = p.mean_pressure()
+    k = int(np.argmin(mean) if mean.min() < u_lower else np.argmax(mean))
+    if not u_lower <= mean[k] <= u_upper:
+        raise ValueError(f"no schedule that meets the demand keeps u in [{u_lower / MPa:g}, "
+                         f"{u_upper / MPa:g}] MPa: the demand takes the mean pressure to "
+                         f"{mean[k] / MPa:.3f} MPa at step {k}")
+
+
 def pressure_bound(p: Problem, u_lower: float, u_upper: float, start: np.ndarray | None = None,
                    budget_s: float = 120.0, maxiter: int = 5000) -> tuple[Bound, np.ndarray]:
     """The bound for every schedule that meets the demand at every sub-step and keeps
@@ -179,8 +195,7 @@ def pressure_bound(p: Problem, u_lower: float, u_upper: float, start: np.ndarray
     r = _relaxed(p)
     theta_lo = p.gamma1 * (p.u0 - u_upper)
     theta_hi = p.gamma1 * (p.u0 - u_lower)
-    if np.any(theta_lo > 0) or np.any(theta_hi < 0):
-        raise ValueError("the start pressure lies outside the pressure limits")
+    check_limits(p, u_lower, u_upper)
     wg = p.w / p.gamma2
     scale = float(np.min(p.gamma1)) / p.gamma2 / r.Delta.size  # a typical mu_s
     best = [-np.inf, None]
@@ -215,18 +230,54 @@ class _Stop(Exception):
     pass
 
 
-def linearised(p: Problem, events: float, Q: np.ndarray, grad: np.ndarray,
-               q_max: float) -> Bound:
-    """E(Q^) + min over daily schedules with sum_i Q_k,i = D_k and |Q_k,i| <= q_max of
-    grad E(Q^) . (Q - Q^): convexity makes it a bound for every such schedule. Each step's
-    minimum puts every well at -q_max and raises the cheapest first."""
+def linearised(p: Problem, events: float, Q: np.ndarray, grad: np.ndarray, q_max: float,
+               block_steps: int | None = None, what: str = "") -> Bound:
+    """E(Q^) + min of grad E(Q^) . (Q - Q^) over the schedules with sum_i Q_k,i = D_k and
+    |Q_k,i| <= q_max: daily ones, or with ``block_steps`` those of Q_k = D_k/n + x_b,
+    x_b constant over blocks of that many steps (Q^ must be one). Convexity makes it a
+    bound for every such schedule. Each step's (block's) minimum puts every well at its
+    lowest and raises the cheapest first. ``what``: further limits the caller's function
+    accounts for, named in ``covers``."""
     n = p.n_wells
-    G = np.sort(grad, axis=1)
-    room = p.D[:, None] + n * q_max - 2 * q_max * np.arange(n)  # left for the j-th cheapest
-    fill = np.clip(room, 0.0, 2 * q_max)
     if np.any(np.abs(p.D) > n * q_max):
         raise ValueError(f"Q_max = {q_max:g} m^3/s cannot meet the demand")
-    lp = float((-q_max * G + fill * G).sum())
-    return Bound(events - float((grad * Q).sum()) + lp,
-                 f"every schedule that meets the demand at every step with |Q_i| <= "
-                 f"{q_max:g} m^3/s")
+    share = p.D / n
+    if block_steps is None:
+        G, lo, hi, at = grad, -q_max - share, q_max - share, Q - share[:, None]
+        kind = "every schedule"
+    else:
+        starts = np.arange(0, p.n_steps, block_steps)
+        G = np.add.reduceat(grad, starts, axis=0)
+        lo = -q_max - np.minimum.reduceat(share, starts)
+        hi = q_max - np.maximum.reduceat(share, starts)
+        at = Q[starts] - share[starts, None]
+        kind = f"every {block_steps}-step block schedule"
+    order = np.sort(G, axis=1)
+    width = (hi - lo)[:, None]
+    room = -n * lo[:, None] - width * np.arange(n)  # left for the j-th cheapest
+    fill = np.clip(room, 0.0, width)
+    lp = float((lo[:, None] * order + fill * order).sum())
+    return Bound(events - float((G * at).sum()) + lp,
+                 f"{kind} that meets the demand at every step with |Q_i| <= {q_max:g} m^3/s"
+                 + what)
+
+def lagrangian(p: Problem, Q: np.ndarray, multipliers: np.ndarray,
+               limits: tuple[float, float]) -> tuple[float, np.ndarray]:
+    """L(Q) = E(Q) + sum lam_lo (u_lower - u) + lam_hi (u - u_upper) over every node and
+    sub-step (u in MPa, the optimiser's units), and its gradient in Q. For multipliers
+    >= 0, L <= E on every schedule within the limits, and L is convex: so
+    :func:`linearised` of L at any Q^ bounds every daily schedule within the well-rate
+    box *and* the pressure limits. At the optimiser's result, with its augmented
+    Lagrangian's multipliers, it is nearly tight."""
+    from .events import evaluate
+    lo, hi = limits
+    lam_lo, lam_hi = multipliers
+
+    def extra(u):
+        g = np.zeros_like(u)
+        g[1:] = (lam_hi - lam_lo) / 1e6
+        extra.value = float((lam_lo * (lo - u[1:])).sum() + (lam_hi * (u[1:] - hi)).sum()) / 1e6
+        return g
+
+    ev = evaluate(p, Q, True, extra)
+    return ev.events + extra.value, ev.grad

@@ -32,9 +32,11 @@ def log_psi(g: np.ndarray) -> np.ndarray:
 
 
 def dlog_psi(g: np.ndarray) -> np.ndarray:
-    """d/dg ln psi(g) = 1/(1 - e^{-g}) - 1/g, in (0, 1), with its limit 1/2 at g = 0."""
-    safe = np.where(g == 0.0, 1.0, g)
-    return np.where(g == 0.0, 0.5, -1.0 / np.expm1(-safe) - 1.0 / safe)
+    """d/dg ln psi(g) = 1/(1 - e^{-g}) - 1/g, in (0, 1); below |g| = 1e-4 its series
+    1/2 + g/12 - g^3/720 (the closed form cancels there, to 0.625 at g = 1e-15)."""
+    small = np.abs(g) < 1e-4
+    safe = np.where(small, 1.0, g)
+    return np.where(small, 0.5 + g / 12.0 - g ** 3 / 720.0, -1.0 / np.expm1(-safe) - 1.0 / safe)
 
 
 _TINY = np.finfo(float).tiny

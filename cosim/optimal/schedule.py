@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import null_space
 from scipy.optimize import minimize
 
+from .bound import check_limits
 from .events import evaluate
 from .problem import Problem
 
@@ -111,6 +112,8 @@ class Optimum:
     stopped_by_budget: bool = False
     #: the largest pressure-limit violation after each outer round [MPa]
     violations: list = field(default_factory=list)
+    #: (2, S, N) the pressure limits' multipliers at the end (lower, upper) [events/MPa]
+    multipliers: np.ndarray | None = None
 
     @property
     def violation_MPa(self) -> float:
@@ -133,6 +136,7 @@ class _Objective:
         self.blocks, self.limits, self.deadline = blocks, pressure_limits, deadline
         self.evaluations = 0
         self.best = (np.inf, None)  # the lowest value of this round and its x
+        self.fresh = False
         self.weight = 1.0  # [events / MPa^2]
         S, N = blocks.problem.n_sub_total, blocks.problem.n_nodes
         self.lam = np.zeros((2, S, N)) if pressure_limits is not None else None
@@ -154,6 +158,7 @@ class _Objective:
         if time.perf_counter() > self.deadline:
             raise _OutOfTime
         self.evaluations += 1
+        self.fresh = False
         b = self.blocks
         extra = self._penalty_u if self.lam is not None else None
         ev = evaluate(b.problem, b.schedule(x), True, extra)
@@ -161,6 +166,17 @@ class _Objective:
         if value < self.best[0]:
             self.best = (value, x.copy())
         return value, b.x_gradient(ev.grad)
+
+    def multipliers(self, x: np.ndarray) -> np.ndarray | None:
+        """max(0, lam + weight c) at x: the multipliers' estimate the next round would
+        start from (any values >= 0 serve a bound)."""
+        if self.lam is None:
+            return None
+        if self.fresh:  # tighten has just made them, at this x
+            return self.lam.copy()
+        u = self.blocks.problem.pressures(self.blocks.schedule(x))
+        return np.stack([np.maximum(0.0, lam + self.weight * c)
+                         for c, lam in zip(self._violations(u), self.lam)])
 
     def tighten(self, x: np.ndarray) -> float:
         """The multipliers' update after a round; the largest violation [MPa]."""
@@ -171,6 +187,7 @@ class _Objective:
             worst = max(worst, float(c.max()))
         self.weight *= 10.0
         self.best = (np.inf, None)  # another objective from here on
+        self.fresh = True
         return worst
 
 
@@ -178,13 +195,15 @@ def _lbfgs(f: _Objective, blocks: Blocks, x: np.ndarray, maxiter: int) -> tuple[
     def fz(z):
         value, gx = f(blocks.x_of(z))
         return value, (gx @ blocks.N).ravel()
+    done = [0]
     try:
         res = minimize(fz, blocks.z_of(x), jac=True, method="L-BFGS-B",
+                       callback=lambda _: done.__setitem__(0, done[0] + 1),
                        options=dict(maxiter=maxiter, maxcor=20, ftol=1e-11, gtol=1e-10))
     except _OutOfTime:  # the best point of the round so far, not the start
         if f.best[1] is None:
             raise
-        return f.best[1], 0
+        return f.best[1], done[0]
     return blocks.x_of(res.x), res.nit
 
 
@@ -232,14 +251,18 @@ def optimise(problem: Problem, block_steps: int = 30, q_max: float | None = None
     (u_lower, u_upper) [Pa] or None; ``budget_s``: wall-clock budget (the schedule reached
     when it runs out is returned, ``stopped_by_budget`` set); ``x0``: a null-space part
     (n_blocks, n_wells) to start from; ``coarse``: the problem on steps of one block
-    (:func:`cosim.optimal.problem.coarse_problem`), optimised first (a third of the
-    budget) to give x0, about 30 times cheaper an evaluation; ``weight``: the first
-    pressure-penalty weight [events/MPa^2]."""
+    (:func:`cosim.optimal.problem.coarse_problem`), optimised first (half the budget) to
+    give x0, about 30 times cheaper an evaluation; ``weight``: the first pressure-penalty
+    weight [events/MPa^2]; ``round_iterations``: iterations of each penalty round (the
+    projected gradient's, with a well-rate limit, five times as many: it needs more and
+    each is cheaper)."""
     p = problem
     blocks = Blocks(p, block_steps)
+    if pressure_limits is not None:
+        check_limits(p, *pressure_limits)
     start = time.perf_counter()
     if coarse is not None:
-        first = optimise(coarse, 1, q_max, pressure_limits, budget_s / 3, rounds=rounds,
+        first = optimise(coarse, 1, q_max, pressure_limits, budget_s / 2, rounds=rounds,
                          round_iterations=round_iterations)
         x0 = np.vstack([first.x, np.repeat(first.x[-1:], blocks.n_blocks - coarse.n_steps,
                                            axis=0)])
@@ -256,7 +279,7 @@ def optimise(problem: Problem, block_steps: int = 30, q_max: float | None = None
             if q_max is None:
                 x, nit = _lbfgs(f, blocks, x, round_iterations if pressure_limits else 20000)
             else:
-                x, nit = _spg(f, project, x, round_iterations if pressure_limits else 20000)
+                x, nit = _spg(f, project, x, 5 * round_iterations if pressure_limits else 20000)
         except _OutOfTime:
             stopped = True
             break
@@ -274,4 +297,4 @@ def optimise(problem: Problem, block_steps: int = 30, q_max: float | None = None
     ev = evaluate(p, Q)
     return Optimum(Q, ev.events, ev.grad, float(ev.u.min()), float(ev.u.max()),
                    block_steps, q_max, pressure_limits, x, iterations, f.evaluations,
-                   time.perf_counter() - start, stopped, violations)
+                   time.perf_counter() - start, stopped, violations, f.multipliers(x))

@@ -11,6 +11,7 @@ from scipy.optimize import minimize
 
 from cosim.optimal.bound import demand_bound, linearised, pressure_bound
 from cosim.optimal.events import evaluate
+from cosim.optimal.problem import coarse_problem
 from cosim.optimal.schedule import Blocks, optimise, project_box
 from tests.optimal.helpers import YEAR, build, equal_split, first_days
 
@@ -191,7 +192,8 @@ def test_optimum_over_31_years_is_within_5_percent_of_the_bound():
     p = case.problem
     assert p.n_steps * p.H > 30 * YEAR
     bound = demand_bound(p)[0].value
-    o = optimise(p, budget_s=240)
+    coarse = coarse_problem(case.model, case.start, p.D, case.step, 30)
+    o = optimise(p, budget_s=90, coarse=coarse)  # as cosim optimise runs it
     gap = (o.events - bound) / bound
     print(f"\n31 years: bound {bound:.3f}, optimum {o.events:.3f}, gap {100 * gap:.2f} %, "
           f"{o.wall_s:.0f} s, {o.evaluations} evaluations, stopped by budget: "
