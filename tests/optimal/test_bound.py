@@ -271,3 +271,27 @@ def test_linearised_bound_at_a_converged_box_optimum(p30, opt30_box):
     bound = linearised(p, o.events, o.Q, o.grad, 3.0)
     assert bound.value <= o.events
     assert demand_bound(p)[0].value <= o.events
+
+
+def test_lagrangian_bound_is_below_block_schedules_within_both_limits(p60):
+    """The linearised Lagrangian (any multipliers >= 0, at the optimiser's result or not)
+    is below every 30-day block schedule that keeps both the well-rate box and the
+    pressure limits; the limits are the envelope of such a family, so each member keeps
+    them."""
+    from cosim.optimal.bound import lagrangian
+    from cosim.optimal.schedule import Blocks, project_box
+    p, q_max = p60, 3.0
+    blocks = Blocks(p, 30)
+    lo, hi = blocks.box(q_max)
+    rng = np.random.default_rng(21)
+    family = [blocks.schedule(project_box(rng.normal(0.0, s, (blocks.n_blocks, p.n_wells)),
+                                          lo, hi)) for s in (0.5, 1.0, 2.0, 4.0) * 3]
+    u = [p.pressures(Q) for Q in family]
+    limits = (min(x[1:].min() for x in u), max(x[1:].max() for x in u))
+    tried = min(events(p, Q) for Q in family)
+    best = optimise(p, 30, q_max, limits, budget_s=3.0)
+    shape = (2, p.n_sub_total, p.n_nodes)
+    for multipliers in (best.multipliers, rng.exponential(0.01, shape), np.zeros(shape)):
+        for at in (best.Q, family[0]):
+            L, grad = lagrangian(p, at, multipliers, limits)
+            assert linearised(p, L, at, grad, q_max, 30).value <= tried
