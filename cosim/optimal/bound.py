@@ -36,6 +36,7 @@ separates by step and is found by filling the cheapest wells first (:func:`linea
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,7 +192,6 @@ def pressure_bound(p: Problem, u_lower: float, u_upper: float, start: np.ndarray
     u_lower <= u <= u_upper at every node (the mid-step depletion then lies in the box of
     the module docstring). Returns it and its multipliers; ``start``: multipliers to start
     from (the unlimited bound's are a good start)."""
-    import time
     r = _relaxed(p)
     theta_lo = p.gamma1 * (p.u0 - u_upper)
     theta_hi = p.gamma1 * (p.u0 - u_lower)
@@ -248,8 +248,7 @@ def linearised(p: Problem, events: float, Q: np.ndarray, grad: np.ndarray, q_max
     else:
         starts = np.arange(0, p.n_steps, block_steps)
         G = np.add.reduceat(grad, starts, axis=0)
-        lo = -q_max - np.minimum.reduceat(share, starts)
-        hi = q_max - np.maximum.reduceat(share, starts)
+        lo, hi = p.block_box(starts, q_max)
         at = Q[starts] - share[starts, None]
         kind = f"every {block_steps}-step block schedule"
     order = np.sort(G, axis=1)

@@ -80,6 +80,13 @@ class Problem:
         per_sub = np.repeat(self.D, self.n_sub) * (self.dt * self.mean_rate_of_Q)
         return float(self.w @ self.u0) + np.concatenate([[0.0], np.cumsum(per_sub)])
 
+    def block_box(self, starts: np.ndarray, q_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (n_blocks,) of x_b in Q_k = D_k/n + x_b so that |Q_k,i| <= q_max on
+        every step of the blocks that begin at ``starts``."""
+        share = self.D / self.n_wells
+        return (-q_max - np.minimum.reduceat(share, starts),
+                q_max - np.maximum.reduceat(share, starts))
+
     def pressures(self, Q: np.ndarray) -> np.ndarray:
         """(S + 1, N) u at every sub-step under the schedule Q (K, n_wells)."""
         b = np.repeat(self.forcing @ np.asarray(Q, float).T, self.n_sub, axis=1)  # (N, S)

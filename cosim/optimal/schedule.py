@@ -72,9 +72,7 @@ class Blocks:
 
     def box(self, q_max: float) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) of x_b so that |Q_k,i| <= q_max on every step of block b."""
-        share = self.problem.D / self.problem.n_wells
-        hi = q_max - np.maximum.reduceat(share, self.starts)
-        lo = -q_max - np.minimum.reduceat(share, self.starts)
+        lo, hi = self.problem.block_box(self.starts, q_max)
         if np.any(lo > hi) or np.any(lo > 0) or np.any(hi < 0):
             raise ValueError(f"Q_max = {q_max:g} m^3/s cannot meet the demand: the wells can "
                              f"give {q_max * self.problem.n_wells:g} m^3/s at most, the "
