@@ -295,3 +295,21 @@ def test_lagrangian_bound_is_below_block_schedules_within_both_limits(p60):
         for at in (best.Q, family[0]):
             L, grad = lagrangian(p, at, multipliers, limits)
             assert linearised(p, L, at, grad, q_max, 30).value <= tried
+
+
+def test_bounds_are_below_the_controllers_own_schedule():
+    """The feasible design's super-twisting loop (in-process, 180 days): its recorded
+    well rates meet the demand, the functional counts the run's own events from them, and
+    both bounds lie below (the controller's pressures stay within its run's envelope)."""
+    import cosim
+    from tests.optimal.helpers import build
+    run = cosim.simulate("scenario-1-feasible", engine="inprocess", stop="180d")
+    Q = run.table.columns(run.table.matching("controller.Q"))[:-1]  # Q_k over step k
+    p = build(180 * 86400.0).problem
+    np.testing.assert_allclose(Q.sum(axis=1), p.D, rtol=1e-12, atol=1e-12)
+    counted = run["plant.events"][-1] - run["plant.events"][0]
+    ev = evaluate(p, Q, False)
+    assert abs(ev.events - p.events0 - counted) <= 1e-9 * counted
+    assert demand_bound(p)[0].value <= ev.events
+    limits = (min(run["plant.u_min"]), max(run["plant.u_max"]))
+    assert pressure_bound(p, *limits, budget_s=10.0)[0].value <= ev.events
