@@ -438,9 +438,10 @@ def _fmu_options(p: argparse.ArgumentParser) -> None:
                    help="use the FMUs in --fmus as they are (never rebuild them)")
 
 
-def _scenario_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", nargs="?", help="built-in name (cosim list) or TOML file; "
-                                               "default scenario-1")
+def _scenario_options(p: argparse.ArgumentParser, default: str | None = None) -> None:
+    p.add_argument("scenario", nargs="?", default=default,
+                   help=f"built-in name (cosim list) or TOML file; default "
+                        f"{default or 'scenario-1'}")
     p.add_argument("--step", help="communication step H, e.g. 6h, 1d (default: the "
                                   "scenario's)")
     p.add_argument("--stop", help="duration from the scenario's start, e.g. 5y, 6mo")
@@ -494,7 +495,7 @@ def parser() -> argparse.ArgumentParser:
     op = sub.add_parser("optimise", help="the fewest events any schedule meeting the "
                                          "physical demand can give: a certified lower "
                                          "bound, the optimal schedule and the gap")
-    _scenario_options(op)
+    _scenario_options(op, "scenario-1-feasible")  # its demand is the physical one
     op.add_argument("--q-max", type=float, metavar="Q",
                     help="well-rate limit |Q_i| <= Q [m3/s] (default: none)")
     op.add_argument("--block", default="30d",
