@@ -152,6 +152,7 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
             found.append(dict(kind="lagrangian", value=lag.value, covers=lag.covers))
         say("replay through the plant model ...")
         trajectories, replayed = replay(model, spin.state, best.Q, setup.step)
+        replayed += problem.events0  # E counts from the plant's clock, like the optimum
     lower = max(found, key=lambda b: b["value"])
     summary = dict(
         scenario=scenario.name, steps=problem.n_steps, step_s=setup.step,

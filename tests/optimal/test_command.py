@@ -76,3 +76,15 @@ def test_a_cached_result_is_the_computed_one(tmp_path):
     assert len(list(tmp_path.glob("optimal-*"))) == 2
     assert Operation.read(next(tmp_path.glob("optimal-*"))).summary["scenario"] \
         == "scenario-1-feasible"
+
+
+def test_a_history_start_counts_from_1963_in_the_optimum_and_its_replay():
+    """With the seismicity clock kept from 1963 the optimum, its bound and its replay all
+    count the events since then (events0 > 0): they must agree with each other."""
+    import dataclasses
+    s = dataclasses.replace(load_scenario("scenario-1-feasible"), seismicity_start="history")
+    s = s.with_options(duration=60 * DAYS)
+    summary = optimal_operation(s, None, 30, True, 3.0).summary
+    assert summary["bound"] > 500  # the events since 1963 are in every figure
+    assert summary["bound"] <= summary["optimum"]
+    assert summary["replay_agreement_relative"] <= 1e-9
