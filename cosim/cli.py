@@ -158,8 +158,9 @@ def _plots(args, result, out: Path) -> int:
 
 def _report(s: dict) -> None:
     from .metrics import limits_warning
-    if limits_warning(s):  # a pressure limit crossed (summary "physical": false)
-        print(f"warning: {limits_warning(s)}", file=sys.stderr)
+    warning = limits_warning(s)  # a pressure limit crossed (summary "physical": false)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     if s["kind"] == "history":
         print(f"{s['scenario']}: cumulative events Dec 1991 - Jan 2023: "
               f"{s['events_dec1991_jan2023']:.1f} (observed {s['events_observed']});"

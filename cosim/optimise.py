@@ -93,17 +93,23 @@ def check_can_optimise(scenario: Scenario, setup, q_max: float | None = None) ->
                 f"needs {need:.4g} m3/s")
 
 
-def _key(scenario: Scenario, setup, options: dict) -> str:
+def _key(scenario: Scenario, options: dict) -> str:
+    """The cache key: the inputs, the versions and the sources the result comes from
+    (fmi_facade.build.fingerprint over cosim/optimal, plant_fmu and reservoir, with this
+    file's digest)."""
     import scipy
-    h = hashlib.sha256(json.dumps({"scenario": scenario.to_json(), "options": options,
-                                   "numpy": np.__version__, "scipy": scipy.__version__,
-                                   "version": _VERSION}, sort_keys=True, default=str).encode())
-    root = Path(__file__).resolve().parents[1]
-    for folder in ("cosim/optimal", "plant_fmu", "reservoir"):
-        for f in sorted((root / folder).glob("*.py")):
-            h.update(f.name.encode() + f.read_bytes())
-    h.update(Path(__file__).read_bytes())
-    return h.hexdigest()
+
+    import plant_fmu
+    import reservoir
+    from fmi_facade.build import fingerprint
+    from . import optimal
+    here = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    sources = fingerprint([Path(m.__file__).parent for m in (optimal, plant_fmu, reservoir)],
+                          extra=f"{_VERSION} {here}")
+    return hashlib.sha256(json.dumps({"scenario": scenario.to_json(), "options": options,
+                                      "numpy": np.__version__, "scipy": scipy.__version__,
+                                      "sources": sources}, sort_keys=True,
+                                     default=str).encode()).hexdigest()
 
 
 def optimal_operation(scenario: Scenario, q_max: float | None = None, block_steps: int = 30,
@@ -117,7 +123,7 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
     p = setup.plant_params
     limits = (p.u_lower, p.u_upper) if pressure_limits else None
     options = dict(q_max=q_max, block_steps=block_steps, limits=limits, budget_s=budget_s)
-    key = _key(scenario, setup, options) if cache_dir is not None else None
+    key = _key(scenario, options) if cache_dir is not None else None
     if key is not None:
         try:
             return Operation.read(Path(cache_dir) / f"optimal-{key}")

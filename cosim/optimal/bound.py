@@ -239,18 +239,11 @@ def linearised(p: Problem, events: float, Q: np.ndarray, grad: np.ndarray, q_max
     lowest and raises the cheapest first. ``what``: further limits the caller's function
     accounts for, named in ``covers``."""
     n = p.n_wells
-    if np.any(np.abs(p.D) > n * q_max):
-        raise ValueError(f"Q_max = {q_max:g} m^3/s cannot meet the demand")
-    share = p.D / n
-    if block_steps is None:
-        G, lo, hi, at = grad, -q_max - share, q_max - share, Q - share[:, None]
-        kind = "every schedule"
-    else:
-        starts = np.arange(0, p.n_steps, block_steps)
-        G = np.add.reduceat(grad, starts, axis=0)
-        lo, hi = p.block_box(starts, q_max)
-        at = Q[starts] - share[starts, None]
-        kind = f"every {block_steps}-step block schedule"
+    starts = np.arange(0, p.n_steps, block_steps or 1)  # a daily schedule: one-step blocks
+    lo, hi = p.block_box(starts, q_max)
+    G = np.add.reduceat(grad, starts, axis=0)
+    at = Q[starts] - (p.D / n)[starts, None]
+    kind = f"every {block_steps}-step block schedule" if block_steps else "every schedule"
     order = np.sort(G, axis=1)
     width = (hi - lo)[:, None]
     room = -n * lo[:, None] - width * np.arange(n)  # left for the j-th cheapest

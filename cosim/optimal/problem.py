@@ -84,8 +84,13 @@ class Problem:
         """(lo, hi) (n_blocks,) of x_b in Q_k = D_k/n + x_b so that |Q_k,i| <= q_max on
         every step of the blocks that begin at ``starts``."""
         share = self.D / self.n_wells
-        return (-q_max - np.minimum.reduceat(share, starts),
-                q_max - np.maximum.reduceat(share, starts))
+        lo = -q_max - np.minimum.reduceat(share, starts)
+        hi = q_max - np.maximum.reduceat(share, starts)
+        if np.any(lo > 0) or np.any(hi < 0):  # sum x_b = 0 needs 0 in each block's box
+            raise ValueError(f"Q_max = {q_max:g} m^3/s cannot meet the demand: the wells can "
+                             f"give {q_max * self.n_wells:g} m^3/s at most, the demand needs "
+                             f"{np.abs(self.D).max():g}")
+        return lo, hi
 
     def pressures(self, Q: np.ndarray) -> np.ndarray:
         """(S + 1, N) u at every sub-step under the schedule Q (K, n_wells)."""

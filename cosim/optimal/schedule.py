@@ -73,10 +73,6 @@ class Blocks:
     def box(self, q_max: float) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) of x_b so that |Q_k,i| <= q_max on every step of block b."""
         lo, hi = self.problem.block_box(self.starts, q_max)
-        if np.any(lo > hi) or np.any(lo > 0) or np.any(hi < 0):
-            raise ValueError(f"Q_max = {q_max:g} m^3/s cannot meet the demand: the wells can "
-                             f"give {q_max * self.problem.n_wells:g} m^3/s at most, the "
-                             f"demand needs {np.abs(self.problem.D).max():g}")
         return lo[:, None], hi[:, None]
 
 
@@ -172,17 +168,17 @@ class _Objective:
             return None
         if self.fresh:  # tighten has just made them, at this x
             return self.lam.copy()
-        u = self.blocks.problem.pressures(self.blocks.schedule(x))
-        return np.stack([np.maximum(0.0, lam + self.weight * c)
-                         for c, lam in zip(self._violations(u), self.lam)])
+        return self._updated(x)[0]
+
+    def _updated(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """(max(0, lam + weight c) at x, the largest violation [MPa])."""
+        c = self._violations(self.blocks.problem.pressures(self.blocks.schedule(x)))
+        lam = np.stack([np.maximum(0.0, lam + self.weight * ci) for ci, lam in zip(c, self.lam)])
+        return lam, max(0.0, *(float(ci.max()) for ci in c))
 
     def tighten(self, x: np.ndarray) -> float:
         """The multipliers' update after a round; the largest violation [MPa]."""
-        u = self.blocks.problem.pressures(self.blocks.schedule(x))
-        worst = 0.0
-        for i, c in enumerate(self._violations(u)):
-            self.lam[i] = np.maximum(0.0, self.lam[i] + self.weight * c)
-            worst = max(worst, float(c.max()))
+        self.lam, worst = self._updated(x)
         self.weight *= 10.0
         self.best = (np.inf, None)  # another objective from here on
         self.fresh = True

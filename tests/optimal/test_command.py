@@ -10,6 +10,7 @@ from cosim.cli import main
 from cosim.optimise import Operation, optimal_operation
 from cosim.scenario import load_scenario
 from cosim.table import Table
+from tests.optimal.helpers import build
 from tests.test_cli import cosim
 
 DAYS = 86400.0
@@ -29,22 +30,13 @@ def test_optimise_prints_bound_optimum_and_gap_and_writes_a_replayable_schedule(
     Q = Table.from_csv(out / "schedule.csv")
     wells = Q.columns(Q.matching("Q"))
     assert wells.shape == (60, 29) and np.abs(wells).max() <= 10.0 + 1e-9
-    setup_demand = _demand("scenario-1-feasible", 60)
+    setup_demand = build(60 * DAYS).problem.D
     np.testing.assert_allclose(wells.sum(axis=1), setup_demand, rtol=1e-12, atol=1e-12)
     traj = Table.from_csv(out / "trajectories.csv")
     assert len(traj) == 61
     events = traj["events"][-1] - traj["events"][0]
     assert abs(events - s["optimum"]) <= 1e-9 * s["optimum"]  # the replay counts the same
     assert abs(traj["u_min"].min() - 1e6 * s["u_min_MPa"]) <= 1e-9 * 35e6
-
-
-def _demand(name: str, days: int) -> np.ndarray:
-    from cosim import signals
-    from cosim.closed_loop import prepare
-    sc = load_scenario(name).with_options(duration=days * DAYS)
-    setup = prepare(sc)
-    return signals.demand(sc.demand, setup.production, setup.t0 + setup.t_rel[:-1],
-                          setup.step).sum(axis=1)
 
 
 def test_a_scenario_whose_demand_is_not_physical_is_refused_in_one_line(tmp_path, capsys):
