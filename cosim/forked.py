@@ -7,7 +7,8 @@ in order. The child inherits the imported modules and the data, ignores SIGINT (
 is the parent's decision), and leaves with ``os._exit`` so that no exit handler of the
 parent runs twice. If the parent
 is interrupted or fails, it stops the child with SIGTERM, which the child turns into an
-exception, so a file it was writing (cosim.files.replacing) is removed, and waits for it.
+exception, so a file it was writing (cosim.files.replacing) is removed, and waits for it
+(a SIGTERM swallowed in a callback is sent again: :func:`_terminated_again`).
 A job that fails in the child fails the call in the parent with the child's reason.
 """
 from __future__ import annotations
@@ -42,6 +43,7 @@ def fork(child: Callable[[], None]) -> int:
                 signal.signal(signal.SIGALRM, signal.SIG_IGN)  # the parent's re-checks
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
                 signal.signal(signal.SIGTERM, _terminated)
+                sys.unraisablehook = _terminated_again
                 child()
                 status = 0
             finally:
@@ -89,3 +91,17 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
 
 def _terminated(signum, frame):
     raise SystemExit(1)
+
+
+def _terminated_again(unraisable) -> None:
+    """The child's unraisable hook. A SIGTERM that lands in a weakref callback or a
+    __del__ (matplotlib runs many while drawing) raises there, where Python cannot
+    propagate it: it would print "Exception ignored" with a traceback and draw on.
+    Instead the same exception comes again 10 ms later from a timer (a signal sent from
+    here would be handled here, inside the hook), so that it raises in ordinary code and
+    the child unwinds (removing its partial file) with nothing printed."""
+    if isinstance(unraisable.exc_value, SystemExit):
+        signal.signal(signal.SIGALRM, _terminated)
+        signal.setitimer(signal.ITIMER_REAL, 0.01)
+    else:
+        sys.__unraisablehook__(unraisable)

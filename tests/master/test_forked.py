@@ -62,3 +62,33 @@ def test_without_a_process_to_spare_every_job_runs_here(monkeypatch, tmp_path):
     csv.on_block(0, np.array([[0.0, 1.5], [1.0, 2.5]]))
     csv.on_end(True)
     assert (tmp_path / "results.csv").read_text().endswith("0.0,1.5\n1.0,2.5\n")
+
+
+def test_a_sigterm_that_lands_in_a_callback_still_stops_the_child(tmp_path, capfd):
+    """matplotlib runs weakref callbacks while it draws; a SIGTERM handled in one raises
+    where Python only prints "Exception ignored" and goes on. The child must still stop,
+    remove its partial file and print nothing."""
+    import signal
+    import weakref
+    figure = tmp_path / "wells.png"
+
+    def drawing():
+        with replacing(figure, keep_suffix=True) as partial:
+            partial.write_text("half")
+
+            def callback(_):
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(1000):  # the handler runs here, inside the callback
+                    pass
+
+            class Artist:
+                pass
+            artist = Artist()
+            ref = weakref.ref(artist, callback)  # noqa: F841
+            del artist
+            time.sleep(5)  # only reached if the signal was lost
+        return "drawn"
+    with pytest.raises(ChildFailed, match="the child ended"):
+        split([lambda: 1, drawing])
+    assert list(tmp_path.iterdir()) == []
+    assert "Exception ignored" not in capfd.readouterr().err
