@@ -58,13 +58,14 @@ class SuperTwistingController(TableSlave):
         t, regions = self.TABLE, self.REGIONS
         self.regions = regions
         groups = {name: t.vrs(name) for name in
-                  ("y_u", "y_R", "r_u", "r_R", "D", "Q", "sigma", "nu", "demand_residual")}
+                  ("y_u", "y_R", "r_u", "r_R", "D", "Q_ff", "Q", "sigma", "nu",
+                            "demand_residual")}
         # slices where the references are consecutive: views, no index arrays per step
         self._groups = groups
         self._vr = {name: t.index_of(vrs) for name, vrs in groups.items()}
         self._parameter_vrs = np.array([i for i, v in enumerate(t.rows)
                                         if v.causality == "parameter"])
-        self._input_vrs = t.index_of([vr for g in ("y_u", "y_R", "r_u", "r_R", "D")
+        self._input_vrs = t.index_of([vr for g in ("y_u", "y_R", "r_u", "r_R", "D", "Q_ff")
                                       for vr in groups[g]])
         self._limit_vr = t.vr("limit_active")
         self._measured = t.index_of(groups["y_u"] + groups["y_R"])  # [y_u, y_R]
@@ -92,18 +93,20 @@ class SuperTwistingController(TableSlave):
         self._built_for = key
 
     # ----- inputs and outputs ---------------------------------------------------------------
-    def _samples(self) -> tuple[np.ndarray, np.ndarray] | str:
-        """(sigma, D) from the inputs, or a message naming the first bad input."""
+    def _samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | str:
+        """(sigma, D, Q_ff) from the inputs (Q_ff None when 0), or a message naming the
+        first bad input."""
         v = self.values
         if not all_finite(v[self._input_vrs]):
-            for group in ("y_u", "y_R", "r_u", "r_R", "D"):
+            for group in ("y_u", "y_R", "r_u", "r_R", "D", "Q_ff"):
                 vals = v[self._vr[group]]
                 bad = np.flatnonzero(~np.isfinite(vals))
                 if bad.size:
                     return f"input {group}[{bad[0] + 1}] = {vals[bad[0]]} is not finite"
         sigma = stacked_tracking_errors(v[self._measured], v[self._references], self._gamma10,
                                         self._R0star)
-        return sigma, v[self._D_used]
+        Q_ff = v[self._vr["Q_ff"]]
+        return sigma, v[self._D_used], Q_ff if Q_ff.any() else None
 
     def _write(self, out) -> None:
         ctrl, v, vr = self.controller, self.values, self._vr

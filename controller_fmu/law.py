@@ -7,8 +7,13 @@ Errors (eq:error), in Pa when y_u, r_u are in Pa, y_R, r_R, R*0 in 1/s and gamma
 Control (eq:Qr). ⌈x⌋^p = |x|^p sign(x) acts element-wise, a1 = 1/(1-l),
 a2 = (1+l)/(1-l), l in [-1, 0]:
 
-    Q   = W̄ (B0 W̄)^+ [-K1 ⌈sigma⌋^a1 + nu] + W^T (W W^T)^-1 D,
+    Q   = Q_ff + W̄ (B0 W̄)^+ [-K1 ⌈sigma⌋^a1 + nu] + W^T (W W^T)^-1 (D - W Q_ff),
     nu' = -K2 ⌈sigma⌋^a2.
+
+Q_ff [m^3/s] is an optional feedforward schedule (ours, not the paper's; 0 gives eq:Qr).
+Only its part in the null space of W passes, so the demand rows stay exact whatever
+Q_ff is: with references that the schedule itself produces on the nominal model, sigma
+is 0 there and the feedback corrects only what the model got wrong.
 
 W̄ is an orthonormal basis of the null space of W (SVD), so W Q = D holds to round-off
 whatever sigma. W̄ (B0 W̄)^+ is the minimum-norm right inverse of B0 on {W Q = 0}, so the
@@ -35,7 +40,7 @@ conditionally. After a sample whose command was limited, the Euler update is kep
 if it does not push that command further outside the box (it does not raise the excess
 ||max(|Q*| - Q_max, 0)|| at the held sample); otherwise nu stays frozen.
 
-The state is explicit: nu and the held sample (sigma, D, limited), all arrays
+The state is explicit: nu and the held sample (sigma, D, Q_ff, limited), all arrays
 (:meth:`SampledSuperTwisting.get_state`, :meth:`SampledSuperTwisting.set_state`).
 """
 from __future__ import annotations
@@ -152,11 +157,18 @@ class SuperTwistingLaw:
         """nu' = -K2 ⌈sigma⌋^a2."""
         return self._minus_K2 * spow(sigma, self.a2)
 
-    def unconstrained(self, sigma, nu, D) -> np.ndarray:
-        """Q* of eq:Qr (eq:Q when n_r = 0), before any rate limit."""
+    def unconstrained(self, sigma, nu, D, Q_ff=None) -> np.ndarray:
+        """Q* of eq:Qr (eq:Q when n_r = 0) with the feedforward ``Q_ff`` (None: 0),
+        before any rate limit."""
         Q = self.P @ self.feedback(sigma, nu)
+        D = np.asarray(D, float).reshape(-1)
+        if Q_ff is not None:
+            # Q_ff + W^+ (D - W Q_ff), in this order: for a schedule that meets the
+            # demand the correction is its round-off, and Q is Q_ff to the last bits
+            Q += Q_ff
+            D = D - self.W @ Q_ff
         if self.W.shape[0]:
-            Q += self.W_pinv @ np.asarray(D, float).reshape(-1)
+            Q += self.W_pinv @ D
         return Q
 
     def limit(self, Q_star: np.ndarray, D) -> Limited:
@@ -165,9 +177,9 @@ class SuperTwistingLaw:
             return Limited(Q_star, False, True)
         return self._limits(Q_star, np.asarray(D, float).reshape(-1))
 
-    def command(self, sigma, nu, D) -> Limited:
+    def command(self, sigma, nu, D, Q_ff=None) -> Limited:
         """The applied command."""
-        return self.limit(self.unconstrained(sigma, nu, D), D)
+        return self.limit(self.unconstrained(sigma, nu, D, Q_ff), D)
 
 
 class SampledSuperTwisting:
@@ -179,25 +191,27 @@ class SampledSuperTwisting:
         self.nu = np.zeros(m)
         self.sigma = np.zeros(m)  # held sample
         self.demand = np.zeros(n_r)  # held sample
+        self.feedforward = None  # held sample of Q_ff; None: 0
         self.limited = False  # command at the held sample was limited
         #: (Q*, excess(Q*)) at the held sample when it was limited; None: not worked out
         self._held: tuple[np.ndarray, float] | None = None
 
-    def start(self, sigma, D=()) -> Limited:
+    def start(self, sigma, D=(), Q_ff=None) -> Limited:
         """Initialise at t0 from the first sample; nu_0 = 0."""
         self.nu = np.zeros(self.law.m)
-        return self._hold(sigma, D, self.nu)
+        return self._hold(sigma, D, self.nu, Q_ff)
 
-    def step(self, H: float, sigma, D=()) -> Limited:
+    def step(self, H: float, sigma, D=(), Q_ff=None) -> Limited:
         """Integrate nu over [t_k, t_k + H) with the held sample, then command from the
-        new sample (sigma_k+1, D_k+1)."""
+        new sample (sigma_k+1, D_k+1, Q_ff k+1)."""
         delta = self.law.nu_rate(self.sigma)
         delta *= H
         nu = self.nu + delta
         if self.limited:
             law = self.law
             if self._held is None:  # after set_state
-                Q_star = law.unconstrained(self.sigma, self.nu, self.demand)
+                Q_star = law.unconstrained(self.sigma, self.nu, self.demand,
+                                           self.feedforward)
                 self._held = (Q_star, excess(Q_star, law.Q_max))
             Q_star, before = self._held
             # Q* is affine in nu: the held command moved by P delta, with no second
@@ -205,28 +219,34 @@ class SampledSuperTwisting:
             after = excess(Q_star + law.P @ delta, law.Q_max)
             if after > before:
                 nu = self.nu
-        return self._hold(sigma, D, nu)
+        return self._hold(sigma, D, nu, Q_ff)
 
-    def _hold(self, sigma, D, nu) -> Limited:
+    def _hold(self, sigma, D, nu, Q_ff) -> Limited:
         """``nu`` is kept as it is: a new array, or the held one (never written in place)."""
         sigma = np.array(sigma, float).reshape(self.law.m)
         D = np.array(D, float).reshape(self.law.n_r)
-        Q_star = self.law.unconstrained(sigma, nu, D)
+        if Q_ff is not None:
+            Q_ff = np.array(Q_ff, float).reshape(self.law.n)
+        Q_star = self.law.unconstrained(sigma, nu, D, Q_ff)
         out = self.law.limit(Q_star, D)
         self.nu, self.sigma, self.demand, self.limited = nu, sigma, D, out.active
+        self.feedforward = Q_ff
         self._held = (Q_star, excess(Q_star, self.law.Q_max)) if out.active else None
         return out
 
     def snapshot(self) -> tuple:
         """Everything :meth:`step` changes, for :meth:`restore` (a refused step)."""
-        return self.nu, self.sigma, self.demand, self.limited, self._held
+        return self.nu, self.sigma, self.demand, self.feedforward, self.limited, self._held
 
     def restore(self, snapshot: tuple) -> None:
-        self.nu, self.sigma, self.demand, self.limited, self._held = snapshot
+        self.nu, self.sigma, self.demand, self.feedforward, self.limited, self._held = snapshot
 
     def get_state(self) -> dict[str, np.ndarray]:
-        return {"nu": self.nu.copy(), "sigma": self.sigma.copy(), "demand": self.demand.copy(),
-                "limited": np.array(self.limited)}
+        state = {"nu": self.nu.copy(), "sigma": self.sigma.copy(),
+                 "demand": self.demand.copy(), "limited": np.array(self.limited)}
+        if self.feedforward is not None:
+            state["feedforward"] = self.feedforward.copy()
+        return state
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         for key, size in (("nu", self.law.m), ("sigma", self.law.m), ("demand", self.law.n_r)):
@@ -236,4 +256,8 @@ class SampledSuperTwisting:
         self.sigma = np.array(state["sigma"], float)
         self.demand = np.array(state["demand"], float)
         self.limited = bool(state["limited"])
+        ff = state.get("feedforward")
+        if ff is not None and np.shape(ff) != (self.law.n,):
+            raise ValueError(f"state array 'feedforward' must have shape ({self.law.n},)")
+        self.feedforward = None if ff is None else np.array(ff, float)
         self._held = None

@@ -71,7 +71,7 @@ def _controller_table(digest: str) -> VariableTable:
     pu = regions.names[:m_u]
     inputs = [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]"] \
         + [f"r_u[{i + 1}]" for i in range(m_u)] + ["r_R[1]"] \
-        + [f"D[{r + 1}]" for r in range(N_R_MAX)]
+        + [f"D[{r + 1}]" for r in range(N_R_MAX)] + [f"Q_ff[{j + 1}]" for j in range(n)]
     all_in = tuple(inputs)
 
     def pressures(name: str, what: str) -> list[Var]:
@@ -91,6 +91,10 @@ def _controller_table(digest: str) -> VariableTable:
     rows += vector("D", N_R_MAX, causality="input", variability="continuous", unit="m3/s",
                    description="demand of row {i} of W Q = D (eq:restriction; > 0 injects)",
                    start=0.0, display_unit="Mm3/yr")
+    rows += [Var(f"Q_ff[{j + 1}]", "input", "continuous", "m3/s",
+                 f"feedforward rate of well {regions.well_names[j]} (> 0 injects); only its "
+                 f"part with W Q_ff = 0 passes, so W Q = D stays exact (ours; 0: eq:Qr)",
+                 start=0.0, display_unit="m3/d") for j in range(n)]
     # ----- outputs ----------------------------------------------------------------------
     rows += [Var(f"Q[{j + 1}]", "output", "continuous", "m3/s",
                  f"rate of well {regions.well_names[j]} (> 0 injects; eq:Qr)",

@@ -117,14 +117,14 @@ def cmd_run(args) -> int:
     every = None
     if args.checkpoint_every:
         from .durations import parse_duration
-        if scenario.kind == "history":
+        if scenario.kind != "closed-loop":
             raise ValueError("--checkpoint-every: only closed-loop scenarios are checkpointed")
         every = parse_duration(args.checkpoint_every, "--checkpoint-every")
     cache = _cache(args)
     if cache:
         cache.load_weights()  # before the first W search: _checked prepares the scenario
     _checked(scenario)
-    names = ("ReservoirPlant",) if scenario.kind == "history" else None
+    names = ("ReservoirPlant",) if scenario.kind != "closed-loop" else None
     _fmus_ready(args, names, scenario.geometry)
     progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
     result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)], every,
@@ -166,6 +166,24 @@ def _report(s: dict) -> None:
               f"{s['events_dec1991_jan2023']:.1f} (observed {s['events_observed']});"
               f" mean pressure {s['u_mean_start_MPa']:.1f} -> {s['u_mean_end_MPa']:.1f} MPa")
         return
+    design = s.get("feedforward_design")
+    if s["kind"] == "open-loop":
+        print(f"{s['scenario']}: the schedule replayed open loop, {s['steps']} steps of "
+              f"{s['step_s']:g} s in {s['wall_time_loop_s']:.2f} s")
+        print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
+              f"{s['events_uncontrolled']:.1f}; background rate alone, R* t, "
+              f"{s['events_background']:.1f})")
+        print(f"  demand residual max {s['demand_residual_max_relative']:.2g} (relative); "
+              f"largest |Q| {s['well_rate_max_m3_per_s']:.3g} m3/s")
+    else:
+        _closed_loop_report(s)
+    if design:
+        print(f"  the schedule's design (nominal plant, {design['u_lower_MPa']:g} <= u <= "
+              f"{design['u_upper_MPa']:g} MPa): optimum {design['optimum']:.1f} events, lower "
+              f"bound {design['bound']:.1f} ({design['bound_kind']})")
+
+
+def _closed_loop_report(s: dict) -> None:
     print(f"{s['scenario']}: {s['steps']} steps of {s['step_s']:g} s ({s['ordering']}) in "
           f"{s['wall_time_loop_s']:.2f} s (+ {s['wall_time_spin_up_s']:.2f} s spin-up)")
     print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
@@ -201,14 +219,14 @@ def _balance_warning(s: dict) -> None:
 
 
 def cmd_optimise(args) -> int:
-    from .cache import default_cache_dir
     from .durations import parse_duration
+    from .feedforward import optimal_cache_dir
     from .folder import check_writable
     from .closed_loop import prepare
     from .optimise import check_can_optimise, optimal_operation, report_lines
     scenario = load(args)
-    if scenario.kind != "closed-loop":
-        raise ValueError(f"{scenario.name}: only closed-loop scenarios have a demand to meet")
+    if scenario.kind == "history":
+        raise ValueError(f"{scenario.name}: a history scenario has no demand to meet")
     block = parse_duration(args.block, "--block") / scenario.step
     if abs(block - round(block)) > 1e-9 * block or round(block) < 1:
         raise ValueError(f"--block {args.block}: must be a whole number of steps of "
@@ -220,7 +238,7 @@ def cmd_optimise(args) -> int:
     out = Path(args.out or Path("results") / f"{scenario.name}-optimal")
     made = not out.exists()
     check_writable(out)
-    cache = None if args.no_cache else default_cache_dir().parent / "optimal"
+    cache = None if args.no_cache else optimal_cache_dir()
     try:
         result = optimal_operation(scenario, args.q_max, int(round(block)),
                                    not args.no_pressure_limits, budget, cache,
@@ -339,6 +357,92 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    _needs_dask("study robustness")
+    from .folder import check_writable
+    from .robustness import robustness_study
+    scenario = load(args)
+    if scenario.kind != "closed-loop" or not scenario.feedforward.on:
+        raise ValueError(f"{scenario.name}: the robustness study needs a closed-loop scenario "
+                         f"with a [feedforward] schedule (e.g. scenario-1-optimal)")
+    if args.samples < 1 or args.own_optima < 0:
+        raise ValueError("--samples must be at least 1 and --own-optima at least 0")
+    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-robustness"))
+    _checked(scenario)
+    _fmus_ready(args, None, scenario.geometry)
+    progress = Progress("robustness", not args.quiet and sys.stderr.isatty() or args.progress)
+    st = robustness_study(scenario, args.samples, args.seed, out, args.fmus,
+                          min(args.own_optima, args.samples), _seconds(args.bound_budget),
+                          _seconds(args.optimum_budget), args.workers, args.scheduler,
+                          progress, build=False)
+    for line in robustness_lines(st):
+        print(line)
+    print(f"results in {out}/ (robustness.json, robustness.csv, robustness.png)")
+    return 0
+
+
+def robustness_lines(st: dict) -> list[str]:
+    m = st["medians"]
+    lines = [f"{st['scenario']}: {m['plants']} plants in {st['wall_time_s']:.0f} s; "
+             f"{m['compared']} compared, {m['closed_loop_physical']} with the closed loop "
+             f"within the pressure limits"]
+    for label in ("all", "physical"):
+        g = m[label]
+        if g["bound"] is None:
+            continue
+        f = lambda x: "-" if x is None else f"{x:.3g}"
+        lines.append(
+            f"  {label}: median events / the plant's bound: feedforward alone "
+            f"{f(g['feedforward_ratio_to_bound'])}, with tracking "
+            f"{f(g['closed_loop_ratio_to_bound'])}, own optimum "
+            f"{f(g['own_optimum_ratio_to_bound'])}; tracking beats feedforward alone on "
+            f"{g['closed_loop_fewer_than_feedforward']} plants (median ratio "
+            f"{f(g['closed_loop_over_feedforward'])}); demand residual max "
+            f"{f(g['demand_residual_max_relative'])}")
+    return lines
+
+
+def cmd_frontier(args) -> int:
+    _needs_dask("study frontier")
+    from .folder import check_writable
+    from .frontier import DEFAULT_LIMITS, DEFAULT_PAIRS, frontier_markdown, frontier_study
+    names = [tuple(x.split(":", 1)) if ":" in x else (x, x.replace("-optimal", "-feasible"))
+             for x in args.scenarios] or list(DEFAULT_PAIRS)
+    limits = DEFAULT_LIMITS if not args.limits else tuple(
+        None if x.strip() == "none" else float(x) for x in args.limits.split(","))
+    if any(q is not None and not q > 0 for q in limits):
+        raise ValueError(f"--limits {args.limits!r}: every Q_max must be positive or 'none'")
+    pairs = []
+    for optimal, current in names:
+        args.scenario = optimal
+        s = load(args)
+        if s.kind != "closed-loop" or not s.feedforward.on:
+            raise ValueError(f"{s.name}: the frontier needs closed-loop scenarios with a "
+                             f"[feedforward] schedule (e.g. scenario-1-optimal)")
+        args.scenario = current
+        pairs.append((s, load(args)))
+    out = check_writable(Path(args.out or Path("results") / "frontier"))
+    for s, current in pairs:
+        _checked(s)
+        _checked(current)
+        _fmus_ready(args, None, s.geometry)
+        _fmus_ready(args, None, current.geometry)
+    progress = Progress("frontier", not args.quiet and sys.stderr.isatty() or args.progress)
+    st = frontier_study(pairs, limits, out, args.fmus,
+                        _seconds(args.budget) if args.budget else None,
+                        _seconds(args.bound_budget), args.workers, args.scheduler, progress,
+                        build=False)
+    for line in frontier_markdown(st):
+        print(line)
+    print(f"results in {out}/ (frontier.json, frontier.csv, frontier.png)")
+    return 0
+
+
+def _seconds(text: str) -> float:
+    from .durations import parse_duration
+    return parse_duration(text)
+
+
 def _g(value) -> str:
     """A number for a table, or '-' where none was measured (a run shorter than its
     transient has no pressure error after it)."""
@@ -356,8 +460,22 @@ def cmd_report(args) -> int:
                     geometry=load_scenario(name).geometry)
     optimal = sorted(p.parent for p in Path("results").glob("*-optimal*/optimum.json")) \
         if args.optimal is None else [Path(f) for f in args.optimal]
+    frontier = args.frontier
+    if frontier is None and (Path("results") / "frontier" / "frontier.json").is_file():
+        frontier = Path("results") / "frontier"
+    robustness = sorted(p.parent for p in Path("results").glob("*-robustness/robustness.json")) \
+        if args.robustness is None else [Path(f) for f in args.robustness]
+    # refused now, not after the report's minutes of work
+    checks = [(f, "robustness.json", "--robustness") for f in robustness]
+    if frontier:
+        checks.append((frontier, "frontier.json", "--frontier"))
+    for folder, name, option in checks:
+        if not (Path(folder) / name).is_file():
+            raise ValueError(f"{option} {folder}: no {name} there (cosim study "
+                             f"{option[2:]} writes it)")
     n = report(out, args.fmus, _levels(args.levels), not args.no_study,
-               workers=args.workers, progress=not args.quiet, optimal=optimal)
+               workers=args.workers, progress=not args.quiet, optimal=optimal,
+               frontier=frontier, robustness=robustness)
     total = sum(n["costs_s"].values())
     print(f"report in {out}/report.md ({total:.0f} s; figures beside it)")
     return 0
@@ -437,6 +555,15 @@ def _fmu_options(p: argparse.ArgumentParser) -> None:
                    help="FMU folder, built when missing or stale (default: fmus)")
     p.add_argument("--no-build", action="store_true",
                    help="use the FMUs in --fmus as they are (never rebuild them)")
+
+
+def _cluster_options(p: argparse.ArgumentParser, out_default: str) -> None:
+    """The options of a study on the Dask machinery."""
+    p.add_argument("--scheduler", help="address of a dask scheduler (default: local cluster)")
+    p.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    p.add_argument("--out", help=f"output folder (default {out_default})")
+    _fmu_options(p)
+    p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
 
 
 def _scenario_options(p: argparse.ArgumentParser, default: str | None = None) -> None:
@@ -562,12 +689,42 @@ def parser() -> argparse.ArgumentParser:
                                      "0.1,0.3,1,3,10,30,100)")
     rl.add_argument("--reference", default="scenario-1",
                     help="the paper-literal reference run (default scenario-1; '' for none)")
-    rl.add_argument("--scheduler", help="address of a dask scheduler (default: local cluster)")
-    rl.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
-    rl.add_argument("--out", help="output folder (default results/SCENARIO-rate-limit)")
-    _fmu_options(rl)
-    rl.add_argument("--progress", action="store_true", help="progress bar even when not a tty")
+    _cluster_options(rl, "results/SCENARIO-rate-limit")
     rl.set_defaults(func=cmd_study)
+    rb = studies.add_parser("robustness", help="the optimal feedforward alone and with "
+                                               "tracking on Monte Carlo plants, against each "
+                                               "plant's own lower bound")
+    _scenario_options(rb, "scenario-1-optimal")
+    rb.add_argument("--samples", type=int, default=50, help="plants (default 50)")
+    rb.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    rb.add_argument("--own-optima", type=int, default=10,
+                    help="plants that also get their own optimum (default 10)")
+    rb.add_argument("--bound-budget", default="15s",
+                    help="time for each plant's lower bound (default 15s)")
+    rb.add_argument("--optimum-budget", default="90s",
+                    help="time for each plant's own optimum (default 90s)")
+    _cluster_options(rb, "results/SCENARIO-robustness")
+    rb.set_defaults(func=cmd_robustness)
+    fr = studies.add_parser("frontier", help="events against Q_max: uncontrolled, current "
+                                             "controller, optimal schedule, the closed loop "
+                                             "tracking it, lower bounds")
+    fr.add_argument("scenarios", nargs="*", metavar="OPTIMAL[:CURRENT]",
+                    help="scenarios with an optimal feedforward, each with the scenario of "
+                         "the current controller (default scenario-1-optimal:scenario-1-"
+                         "feasible scenario-2-optimal:scenario-2-feasible)")
+    fr.add_argument("--limits", help="comma-separated Q_max [m3/s] or 'none' (default "
+                                     "none,30,10,3,1)")
+    fr.add_argument("--budget", help="optimisation time per point (default: the scenario's "
+                                     "[feedforward] budget)")
+    fr.add_argument("--bound-budget", default="30s",
+                    help="time for the physical-limit bound (default 30s)")
+    for name, text in (("--step", "communication step H (default: the scenario's)"),
+                       ("--stop", "duration from the scenarios' start, e.g. 5y")):
+        fr.add_argument(name, help=text)
+    fr.add_argument("--quiet", action="store_true", help="no progress output")
+    _cluster_options(fr, "results/frontier")
+    fr.set_defaults(func=cmd_frontier, ordering=None, record_every=None, set=None,
+                    scenario=None)
 
     rp = sub.add_parser("report", help="redraw the paper's section-4 figures and write "
                                        "report.md (paper against ours)")
@@ -577,6 +734,12 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-study", action="store_true", help="skip the rate-limit study")
     rp.add_argument("--workers", type=int, help="workers of the rate-limit study")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.add_argument("--frontier", type=Path, metavar="DIR",
+                    help="a cosim study frontier folder to draw and tabulate (default: "
+                         "results/frontier if it exists)")
+    rp.add_argument("--robustness", nargs="*", metavar="DIR",
+                    help="cosim study robustness folders to tabulate (default: "
+                         "results/*-robustness)")
     rp.add_argument("--optimal", nargs="*", metavar="DIR",
                     help="cosim optimise folders to tabulate (default: results/*-optimal*)")
     _fmu_options(rp)

@@ -152,10 +152,17 @@ def connections(m_u: int, n_wells: int) -> list[Connection]:
     return c
 
 
-def external_inputs(m_u: int) -> list[str]:
-    """The controller inputs fed by the scenario, in the order of :func:`external_samples`."""
+def external_inputs(m_u: int, n_feedforward: int = 0) -> list[str]:
+    """The controller inputs fed by the scenario, in the order of :func:`external_samples`;
+    ``n_feedforward``: the wells of a scenario with a feedforward schedule (else 0)."""
     return [f"controller.r_u[{i + 1}]" for i in range(m_u)] + ["controller.r_R[1]"] \
-        + [f"controller.D[{r + 1}]" for r in range(N_R_MAX)]
+        + [f"controller.D[{r + 1}]" for r in range(N_R_MAX)] \
+        + [f"controller.Q_ff[{j + 1}]" for j in range(n_feedforward)]
+
+
+def feedforward_wells(setup: LoopSetup) -> int:
+    """The Q_ff inputs the scenario feeds: every well with a schedule, else none."""
+    return setup.regions.n if setup.scenario.feedforward.on else 0
 
 
 def start_conditions(setup: LoopSetup, y_u0: np.ndarray, u_mean0: float) -> signals.StartConditions:
@@ -177,16 +184,22 @@ def reference_demand_volume(setup: LoopSetup) -> float:
         * setup.step
 
 
-def external_samples(setup: LoopSetup, start: signals.StartConditions) -> np.ndarray:
-    """(n_steps + 1, m_u + 1 + N_R_MAX): r_u, r_R and D (unused rows 0) at every t_k."""
+def external_samples(setup: LoopSetup, start: signals.StartConditions,
+                     schedule=None) -> np.ndarray:
+    """(n_steps + 1, m_u + 1 + N_R_MAX [+ n]): r_u, r_R, D (unused rows 0) and, with a
+    feedforward ``schedule`` (:class:`cosim.feedforward.Schedule`), Q_ff at every t_k."""
     s, t_rel = setup.scenario, setup.t_rel
     D = signals.demand(s.demand, setup.production, setup.t0 + t_rel, setup.step)
-    r_u = signals.pressure_references(s.pressure, t_rel, start, reference_demand_volume(setup),
-                                      D.sum(axis=1), setup.step)
-    r_R = signals.seismicity_reference(s.seismicity, t_rel, start)
-    out = np.zeros((t_rel.size, start.y_u.size + 1 + N_R_MAX))
+    r_u = schedule.y_u if s.pressure.profile == "feedforward" else signals.pressure_references(
+        s.pressure, t_rel, start, reference_demand_volume(setup), D.sum(axis=1), setup.step)
+    r_R = schedule.y_R if s.seismicity.profile == "feedforward" else \
+        signals.seismicity_reference(s.seismicity, t_rel, start)
     m_u = start.y_u.size
+    n_ff = feedforward_wells(setup)
+    out = np.zeros((t_rel.size, m_u + 1 + N_R_MAX + n_ff))
     out[:, :m_u] = r_u
     out[:, m_u] = r_R
     out[:, m_u + 1: m_u + 1 + D.shape[1]] = D
+    if n_ff:
+        out[:, m_u + 1 + N_R_MAX:] = schedule.at_samples()
     return out

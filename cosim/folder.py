@@ -91,7 +91,8 @@ def resume(out: Path, observers=()) -> Result:
         raise checkpoint.CheckpointError(f"{out / checkpoint.RUN}: no readable scenario "
                                          f"({exc})") from None
     fmu_dir = Path(run["fmu_dir"])
-    now = [_sha256(p) for p in locate_fmus(fmu_dir, build=False)]
+    # the scenario's own geometry: its FMUs are in their own sub-folder (run_into's)
+    now = [_sha256(p) for p in locate_fmus(fmu_dir, build=False, geometry=scenario.geometry)]
     if now != run["fmu_sha256"]:
         raise checkpoint.CheckpointError(f"{out / checkpoint.RUN}: the FMUs in {fmu_dir} "
                                          f"changed since the run started; resume with the "

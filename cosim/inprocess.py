@@ -59,12 +59,16 @@ def run_inprocess(setup: LoopSetup, spin: SpinUp, external: np.ndarray, dispatch
     m_u = model.geometry.n_pressure_regions
     n_r, H, t0 = law.n_r, setup.step, setup.t0
     d0 = m_u + 1  # first demand column of ``external``
+    ff = slice(d0 + N_R_MAX, None) if external.shape[1] > d0 + N_R_MAX else None
 
     def command(y, ext, first=False):
-        # y = [y_u, y_R, ...] and ext = [r_u, r_R, D]: eq:error on the first m_u + 1
+        # y = [y_u, y_R, ...] and ext = [r_u, r_R, D, (Q_ff)]: eq:error on the first m_u + 1
         sigma = stacked_tracking_errors(y[:m_u + 1], ext[:m_u + 1], gamma10, R0star)
         D = ext[d0: d0 + n_r]
-        return controller.start(sigma, D) if first else controller.step(H, sigma, D)
+        # as the FMU passes it: None when 0 (the same arithmetic, bit for bit)
+        Q_ff = ext[ff] if ff is not None and ext[ff].any() else None
+        return controller.start(sigma, D, Q_ff) if first else \
+            controller.step(H, sigma, D, Q_ff)
 
     # the row: time, y, then the controller's Q, sigma, nu, demand residual, then external
     n_y, n, m = len(model.output_names()), law.n, law.m

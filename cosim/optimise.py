@@ -1,7 +1,8 @@
 """``cosim optimise``: how few events the wells can give while the demand is met.
 
-For a scenario whose demand is the physical one (one row, W = 1: sum_i Q_i = D at every
-step) this computes, on the scenario's own plant, mesh and spun-up start:
+For a scenario whose demand is the physical one (rows of W with 1 on each row's wells,
+the rows' wells disjoint and together every well: sum_(i in S_r) Q_i = D_r at every step)
+this computes, on the scenario's own plant, mesh and spun-up start:
 
   * certified lower bounds (cosim.optimal.bound): the per-step Jensen dual for every
     schedule that meets the demand; with the pressure limits, its boxed form; with a
@@ -68,29 +69,68 @@ class Operation:
                    Table.from_csv(folder / "trajectories.csv"))
 
 
+def demand_rows_of(scenario: Scenario, setup) -> np.ndarray:
+    """(K, n_r) D_r of each communication step and row [m^3/s] (the master's samples)."""
+    return signals.demand(scenario.demand, setup.production, setup.t0 + setup.t_rel[:-1],
+                          setup.step)
+
+
 def demand_of(scenario: Scenario, setup) -> np.ndarray:
     """(K,) sum_r D_r of each communication step [m^3/s] (the master's samples)."""
-    return signals.demand(scenario.demand, setup.production, setup.t0 + setup.t_rel[:-1],
-                          setup.step).sum(axis=1)
+    return demand_rows_of(scenario, setup).sum(axis=1)
+
+
+def demand_groups(W: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each demand row's wells (0-based), for a W that :func:`check_can_optimise` accepts."""
+    return tuple(np.flatnonzero(row == 1.0) for row in W)
 
 
 def check_can_optimise(scenario: Scenario, setup, q_max: float | None = None) -> None:
     """Refuse, naming why, a scenario whose demand is not the physical one, or a well-rate
-    limit under which the wells cannot meet it."""
+    limit under which the wells cannot meet it. The physical demand: rows of W with 1 on
+    each row's wells and 0 elsewhere, the rows' wells disjoint and together every well
+    (sum_{i in S_r} Q_i = D_r for each row r; one row over all wells is sum_i Q_i = D)."""
+    from .optimal.problem import well_ranges
     W = setup.W
-    if W.shape[0] != 1 or not np.all(W == 1.0):
+    name = scenario.name
+    if W.shape[0] < 1 or not np.all((W == 0.0) | (W == 1.0)):
         raise ScenarioError(
-            f"{scenario.name}: cosim optimise needs the physical demand sum_i Q_i = D: one "
-            f"demand row over all wells with W = 1 ([weights] method = \"ones\"); this "
-            f"scenario's W has {W.shape[0]} row(s) and entries from {W.min():.3g} to "
-            f"{W.max():.3g}")
+            f"{name}: cosim optimise needs the physical demand sum_(i in S_r) Q_i = D_r: "
+            f"W with 1 on each demand row's wells and 0 elsewhere ([weights] method = "
+            f"\"ones\"); this scenario's W has {W.shape[0]} row(s) and entries from "
+            f"{W.min(initial=0.0):.3g} to {W.max(initial=0.0):.3g}")
+    empty = [r + 1 for r in range(W.shape[0]) if not W[r].any()]
+    if empty:
+        raise ScenarioError(f"{name}: cosim optimise needs the physical demand: demand row "
+                            f"{empty[0]} has no wells (W is 0 on its row)")
+    per_well = W.sum(axis=0)
+    if np.any(per_well > 1):
+        j = int(np.flatnonzero(per_well > 1)[0])
+        rows = [r + 1 for r in np.flatnonzero(W[:, j])]
+        raise ScenarioError(f"{name}: cosim optimise needs the physical demand on disjoint "
+                            f"wells: well {j + 1} is in demand rows "
+                            f"{', '.join(map(str, rows))}")
+    if np.any(per_well == 0):
+        free = np.flatnonzero(per_well == 0)
+        raise ScenarioError(f"{name}: cosim optimise needs the physical demand over every "
+                            f"well: well(s) {well_ranges(free)} are in no demand row")
     if q_max is not None:
-        need = float(np.abs(demand_of(scenario, setup)).max())
-        if need > W.shape[1] * q_max:
-            raise ScenarioError(
-                f"{scenario.name}: Q_max = {q_max:g} m3/s cannot meet the demand: "
-                f"{W.shape[1]} wells give {W.shape[1] * q_max:g} m3/s at most, the demand "
-                f"needs {need:.4g} m3/s")
+        D = demand_rows_of(scenario, setup)
+        if W.shape[0] == 1:
+            need = float(np.abs(D.sum(axis=1)).max())
+            if need > W.shape[1] * q_max:
+                raise ScenarioError(
+                    f"{name}: Q_max = {q_max:g} m3/s cannot meet the demand: "
+                    f"{W.shape[1]} wells give {W.shape[1] * q_max:g} m3/s at most, the demand "
+                    f"needs {need:.4g} m3/s")
+            return
+        for r, wells in enumerate(demand_groups(W)):
+            need = float(np.abs(D[:, r]).max(initial=0.0))
+            if need > wells.size * q_max:
+                raise ScenarioError(
+                    f"{name}: Q_max = {q_max:g} m3/s cannot meet the demand of row {r + 1} "
+                    f"(wells {well_ranges(wells)}): its {wells.size} wells give "
+                    f"{wells.size * q_max:g} m3/s at most, the row needs {need:.4g} m3/s")
 
 
 def _key(scenario: Scenario, options: dict) -> str:
@@ -112,11 +152,55 @@ def _key(scenario: Scenario, options: dict) -> str:
                                      default=str).encode()).hexdigest()
 
 
+@dataclass
+class _Problem:
+    setup: object
+    spin: object
+    model: ReservoirModel
+    D_rows: np.ndarray
+    groups: tuple
+    problem: object
+
+
+def _problem(scenario: Scenario, setup) -> _Problem:
+    """The scenario's plant as the optimiser's problem, from its spin-up (one BLAS thread
+    is the caller's)."""
+    from .simulation import _spin_up
+    spin = _spin_up(setup, "inprocess", None, None)
+    model = ReservoirModel(setup.plant_params, setup.geometry)
+    D_rows = demand_rows_of(scenario, setup)
+    groups = demand_groups(setup.W)
+    return _Problem(setup, spin, model, D_rows, groups,
+                    problem_for(model, spin.state, D_rows, setup.step, setup.t0, groups))
+
+
+def lower_bound(scenario: Scenario, budget_s: float = 15.0) -> dict:
+    """The best certified lower bound for the scenario's own plant within its pressure
+    limits (plant.u_lower, plant.u_upper), with no optimum: the demand dual, then the
+    boxed dual for ``budget_s`` (any multipliers give a valid bound, so a short budget
+    gives a weaker one, never a wrong one)."""
+    from .simulation import _blas
+    setup = prepare(scenario)
+    check_can_optimise(scenario, setup)
+    p = setup.plant_params
+    with _blas(1):
+        problem = _problem(scenario, setup).problem
+        demand, _ = bounds.demand_bound(problem)
+        limited, _ = bounds.pressure_bound(problem, p.u_lower, p.u_upper, budget_s=budget_s)
+    best = max(demand, limited, key=lambda b: b.value)
+    return {"value": best.value, "kind": "demand" if best is demand else "pressure",
+            "covers": best.covers, "demand": demand.value, "pressure": limited.value}
+
+
 def optimal_operation(scenario: Scenario, q_max: float | None = None, block_steps: int = 30,
                       pressure_limits: bool = True, budget_s: float = 600.0,
-                      cache_dir: Path | None = None, say=None) -> Operation:
+                      cache_dir: Path | None = None, say=None, announce=None,
+                      start_schedule: np.ndarray | None = None) -> Operation:
     """Bound, optimum and replay for ``scenario`` (see the module docstring). ``say``: a
-    callable for progress lines; ``cache_dir``: where results are kept (None: nowhere)."""
+    callable for progress lines; ``announce``: called once before the work when there is
+    no cached result; ``cache_dir``: where results are kept (None: nowhere);
+    ``start_schedule``: a (K, n) schedule that meets the demand, to start the optimiser
+    from (another plant's optimum, say) instead of the coarse problem's."""
     say = say or (lambda text: None)
     setup = prepare(scenario)
     check_can_optimise(scenario, setup, q_max)
@@ -129,13 +213,16 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
             return Operation.read(Path(cache_dir) / f"optimal-{key}")
         except (OSError, ValueError, KeyError):
             pass
-    from .simulation import _blas, _spin_up
+    if announce:
+        announce()
+    from .optimal.schedule import Blocks
+    from .simulation import _blas
     wall = time.perf_counter()
     with _blas(1):  # one BLAS thread: small products, and threads only contend here
-        spin = _spin_up(setup, "inprocess", None, None)
-        model = ReservoirModel(p, setup.geometry)
-        D = demand_of(scenario, setup)
-        problem = problem_for(model, spin.state, D, setup.step, setup.t0)
+        built = _problem(scenario, setup)
+        spin, model, D_rows, groups, problem = (built.spin, built.model, built.D_rows,
+                                                built.groups, built.problem)
+        D = D_rows.sum(axis=1)  # demand_of
         say("lower bound ...")
         demand, _ = bounds.demand_bound(problem)
         found = [dict(kind="demand", value=demand.value, covers=demand.covers,
@@ -145,9 +232,16 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
             found.append(dict(kind="pressure", value=limited.value, covers=limited.covers,
                               residual_Pa=limited.residual))
         say(f"optimal schedule (budget {budget_s:g} s) ...")
-        coarse = coarse_problem(model, spin.state, D, setup.step, block_steps) \
-            if problem.n_steps >= 2 * block_steps else None
-        best = optimise(problem, block_steps, q_max, limits, budget_s, coarse=coarse)
+        x0 = coarse = None
+        if start_schedule is not None:  # near the limits already, like the coarse start
+            blocks = Blocks(problem, block_steps)
+            x0 = np.asarray(start_schedule, float)[blocks.starts] - blocks.base[blocks.starts]
+            if q_max is not None:
+                x0 = blocks.project(x0, *blocks.box(q_max))
+        elif problem.n_steps >= 2 * block_steps:
+            coarse = coarse_problem(model, spin.state, D_rows, setup.step, block_steps, groups)
+        best = optimise(problem, block_steps, q_max, limits, budget_s, x0=x0, coarse=coarse,
+                        weight=1e2 if x0 is not None else 1.0)
         if q_max is not None:
             lin = bounds.linearised(problem, best.events, best.Q, best.grad, q_max)
             found.append(dict(kind="linearised", value=lin.value, covers=lin.covers))
@@ -174,8 +268,13 @@ def optimal_operation(scenario: Scenario, q_max: float | None = None, block_step
                       and best.u_max <= p.u_upper + LIMIT_TOLERANCE),
         pressure_violation_MPa=None if limits is None else best.violation_MPa,
         well_rate_max_m3_per_s=float(np.abs(best.Q).max()),
-        demand_residual_max_relative=float(np.max(np.abs(best.Q.sum(axis=1) - D))
-                                           / max(np.abs(D).max(), 1e-300)),
+        demand_rows=len(groups),
+        # the worst row's |sum_(i in S_r) Q_i - D_r|, relative to the largest row demand
+        # (one row: Q summed whole, as its copy Q[:, g] may round its sum otherwise)
+        demand_residual_max_relative=max(
+            float(np.max(np.abs((best.Q if len(groups) == 1 else best.Q[:, g]).sum(axis=1)
+                                - D_rows[:, r]))) for r, g in enumerate(groups))
+        / max(np.abs(D_rows).max(), 1e-300),
         iterations=best.iterations, evaluations=best.evaluations,
         stopped_by_budget=best.stopped_by_budget, budget_s=budget_s,
         wall_time_s=time.perf_counter() - wall)
@@ -222,7 +321,9 @@ def report_lines(s: dict) -> list[str]:
     if s["pressure_limits_MPa"]:
         lo, hi = s["pressure_limits_MPa"]
         limits.append(f"{lo:g} <= u <= {hi:g} MPa")
-    lines = [f"{s['scenario']}: {s['steps']} steps of {s['step_s'] / 86400:g} d, sum_i Q_i = D "
+    rows = s.get("demand_rows", 1)
+    demand = "sum_i Q_i = D" if rows == 1 else f"W Q = D ({rows} rows)"
+    lines = [f"{s['scenario']}: {s['steps']} steps of {s['step_s'] / 86400:g} d, {demand} "
              f"at every step, {s['block_steps']}-step blocks"
              + (", " + ", ".join(limits) if limits else ", no other limit")]
     for b in s["bounds"]:

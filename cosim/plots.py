@@ -66,6 +66,8 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
             lambda: _wells(out_dir, data, year, name, regions),
             lambda: _error_norm(out_dir, data, year, s),
             lambda: _events(out_dir, data, year, _View(base, base_keep), base_year, s)]
+    if s.get("kind") == "open-loop":  # no controller, no tracking error
+        del jobs[2]
     if processes < 2:
         return [job() for job in jobs]
     _pyplot()  # imported once, before the fork
@@ -98,21 +100,25 @@ def _outputs(out_dir, data, year, name, regions=None) -> Path:
     plt = _pyplot()
     regions = regions or output_regions()
     fig, (ax_u, ax_r) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    refs = np.column_stack([data[f"controller.r_u[{i + 1}]"]
-                            for i in range(len(data.matching("plant.y_u")))])
-    shared = bool(np.all(refs == refs[:, :1]))  # one dashed line, not five on top
+    controlled = "controller.r_R[1]" in data.table  # an open-loop run has no references
+    m_u = len(data.matching("plant.y_u"))
+    refs = np.column_stack([data[f"controller.r_u[{i + 1}]"] for i in range(m_u)]) \
+        if controlled else None
+    shared = controlled and bool(np.all(refs == refs[:, :1]))  # one dashed line, not five
     for i, col in enumerate(data.matching("plant.y_u")):
         line, = ax_u.plot(year, data[col] / MPA, label=regions.names[i])
-        if not shared:
+        if controlled and not shared:
             ax_u.plot(year, refs[:, i] / MPA, "--", lw=0.8, color=line.get_color())
     if shared:
         ax_u.plot(year, refs[:, 0] / MPA, "k--", lw=1, label="reference (every town)")
     ax_u.set_ylabel("region pressure [MPa]")
-    ax_u.set_title(f"{name}: town pressures (solid) and their references (dashed)")
+    ax_u.set_title(f"{name}: town pressures (solid) and their references (dashed)"
+                   if controlled else f"{name}: town pressures, open loop")
     ax_u.legend(ncol=5, fontsize=8)
     ax_r.plot(year, data["plant.y_R[1]"] * SECONDS_PER_YEAR,
               label=f"SR of region {regions.names[-1]}")
-    ax_r.plot(year, data["controller.r_R[1]"] * SECONDS_PER_YEAR, "--", label="reference R*")
+    if controlled:
+        ax_r.plot(year, data["controller.r_R[1]"] * SECONDS_PER_YEAR, "--", label="reference")
     ax_r.set_ylabel("seismicity rate [events/yr]")
     ax_r.set_xlabel("year")
     ax_r.legend()
@@ -126,7 +132,7 @@ def _wells(out_dir, data, year, name, regions=None) -> Path:
     region_of = np.where(regions.incidence.any(axis=0), regions.incidence.argmax(axis=0), -1)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, (ax_q, ax_d) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    wells = data.matching("controller.Q")
+    wells = data.matching("controller.Q") or data.matching("plant.Q")  # closed or open loop
     Q = np.column_stack([data[w] for w in wells])
     from matplotlib.collections import LineCollection
 
@@ -181,7 +187,8 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     events = data["plant.events"] - data["plant.events"][0]
-    ax.plot(year, events, label=f"controlled, whole reservoir ({summary['events']:.0f})")
+    how = "open loop" if summary.get("kind") == "open-loop" else "controlled"
+    ax.plot(year, events, label=f"{how}, whole reservoir ({summary['events']:.0f})")
     base = baseline["baseline.events"] - baseline["baseline.events"][0]
     ax.plot(base_year, base, label=f"uncontrolled: historical extraction "
                                    f"({summary['events_uncontrolled']:.0f})")

@@ -33,7 +33,8 @@ Experiments (time in s from t0 = 0, every output recorded at t0 and after every 
       y_u[i](t) = r_u[i] + 0.5 MPa e^{-t/tau} sin(2 pi t / 50 d + phi_i),
       y_R[1](t) = r_R[1] (1 + 0.5 e^{-t/tau} sin(2 pi t / 50 d + phi_6)),
 
-  and one demand row D[1] = -3 m^3/s (net extraction), D[2] = 0 (default n_demand = 1).
+  and one demand row D[1] = -3 m^3/s (net extraction), D[2] = 0 (default n_demand = 1),
+  no feedforward (Q_ff[j] = 0, the inputs' default).
   The inputs are named from the FMU's model description; the ones set before
   doStep(t, H) are the samples at t + H (see :mod:`controller_fmu.fmu`).
 
@@ -171,7 +172,7 @@ def controller_inputs(names: list[str], t: float) -> np.ndarray:
         if group == "y_R":
             return _P.background_rate * (1 + RATE_AMPLITUDE * wave(m_u + i))
         return {"r_u": REFERENCE_PRESSURE, "r_R": _P.background_rate,
-                "D": DEMAND if i == 1 else 0.0}.get(group)
+                "D": DEMAND if i == 1 else 0.0, "Q_ff": 0.0}.get(group)
 
     values = []
     for name in names:
@@ -179,7 +180,7 @@ def controller_inputs(names: list[str], t: float) -> np.ndarray:
         value = signal(group, int(index)) if index.isdigit() else None
         if value is None:
             raise ValueError(f"controller input {name!r}: no signal for it in "
-                             f"cosim.reference (the experiment knows y_u, y_R, r_u, r_R, D)")
+                             f"cosim.reference (the experiment knows y_u, y_R, r_u, r_R, D, Q_ff)")
         values.append(value)
     return np.array(values)
 

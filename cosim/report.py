@@ -55,9 +55,11 @@ class _Bar:
 
 def report(out: Path, fmus: Path, levels=(0, 1, 2), study: bool = True,
            limits=None, workers: int | None = None, progress: bool = True,
-           optimal=()) -> dict:
+           optimal=(), frontier=None, robustness=()) -> dict:
     """``optimal``: folders written by ``cosim optimise``, read (never recomputed) into
-    the report's optimal-operation table."""
+    the report's optimal-operation table; ``frontier``: a folder of ``cosim study
+    frontier``, whose figure the report draws again and whose table it writes;
+    ``robustness``: folders of ``cosim study robustness``, tabulated."""
     import cosim
     from .perturbation import perturbation_rate
     from .scenario import load_scenario
@@ -93,6 +95,11 @@ def report(out: Path, fmus: Path, levels=(0, 1, 2), study: bool = True,
             load_scenario("scenario-1-feasible"), limits or DEFAULT_LIMITS, out / "rate-limit",
             fmus, workers=workers))
     numbers["optimal"] = [optimal_row(Path(f)) for f in optimal]
+    if frontier is not None:
+        from .frontier import plot_frontier
+        numbers["frontier"] = json.loads((Path(frontier) / "frontier.json").read_text())
+        plot_frontier(numbers["frontier"], out / "frontier.png")
+    numbers["robustness"] = [robustness_row(Path(f)) for f in robustness]
     numbers["costs_s"] = bar.costs
     (out / "numbers.json").write_text(json.dumps(numbers, indent=2, default=float) + "\n")
     (out / "report.md").write_text(markdown(numbers))
@@ -106,6 +113,13 @@ def optimal_row(folder: Path) -> dict:
             "bound_kind", "optimum", "gap_relative", "u_min_MPa", "u_max_MPa",
             "pressure_violation_MPa", "stopped_by_budget")
     return {"folder": str(folder), **{k: s[k] for k in keys}}
+
+
+def robustness_row(folder: Path) -> dict:
+    """The medians of one ``cosim study robustness`` folder."""
+    s = json.loads((folder / "robustness.json").read_text())
+    return {"folder": str(folder), **{k: s[k] for k in ("scenario", "samples", "seed",
+                                                          "design", "medians")}}
 
 
 def _kept(s: dict) -> dict:
@@ -371,6 +385,25 @@ def markdown(n: dict) -> str:
                 f"{f'{lim[0]:g}..{lim[1]:g}' if lim else 'none'} | {o['bound']:.1f} "
                 f"({o['bound_kind']}) | {o['optimum']:.1f} | {100 * o['gap_relative']:.1f} % | "
                 f"{o['u_min_MPa']:.1f}..{o['u_max_MPa']:.1f} |")
+    if n.get("frontier"):
+        from .frontier import frontier_markdown
+        lines += ["", "## Events against the well-rate limit (read from cosim study "
+                      "frontier; figure frontier.png)", ""]
+        lines += frontier_markdown(n["frontier"])
+    for r in n.get("robustness", []):
+        lines += ["", f"## Robustness of {r['scenario']} (read from cosim study robustness, "
+                      f"{r['samples']} plants)", "",
+                  "| plants | median events / own bound: feedforward alone | with tracking | "
+                  "own optimum | tracking fewer than alone | demand residual max |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for label in ("all", "physical"):
+            g = r["medians"][label]
+            lines.append(f"| {label} ({r['medians']['compared' if label == 'all' else 'closed_loop_physical']}) | "
+                         f"{_f(g['feedforward_ratio_to_bound'])} | "
+                         f"{_f(g['closed_loop_ratio_to_bound'])} | "
+                         f"{_f(g['own_optimum_ratio_to_bound'])} | "
+                         f"{g['closed_loop_fewer_than_feedforward']} | "
+                         f"{_f(g['demand_residual_max_relative'])} |")
     lines += ["", "## Cost of each part", "", "| part | wall time [s] |", "| --- | --- |"]
     lines += [f"| {k} | {v:.1f} |" for k, v in n["costs_s"].items()]
     lines += ["", "Figures: fig-uvalidation.png, fig-validation.png, SCENARIO/outputs.png "

@@ -31,6 +31,7 @@ ORDERINGS = ("gauss-seidel", "jacobi")
 SWEEP_DEFAULTS = {"diffusivity": 0.3, "compressibility": 0.3, "gamma1_max": 0.3,
                   "gamma2": 0.3, "background_rate": 0.3, "density_width_scale": 0.3}
 TARGETS = ("mass-balance", "initial-mean")
+KINDS = ("closed-loop", "open-loop", "history")
 #: the seismicity state at the scenario's start (``[seismicity] start``): ``background``,
 #: R = R* everywhere with the spun-up pressure (the paper's reading: the catalogue and
 #: the paper's R* t start in December 1991), or ``history``, the SR field spun up from
@@ -75,11 +76,38 @@ class SeismicityReference:
 
 
 @dataclass(frozen=True)
+class Feedforward:
+    """``[feedforward]``: a well schedule Q_ff that the controller adds to its command
+    (closed loop) or that the plant replays alone (``kind = "open-loop"``); see
+    :mod:`cosim.feedforward`."""
+
+    #: "none", "optimal" (``cosim optimise`` on the nominal plant, computed on first use
+    #: and cached), or the path of a ``cosim optimise`` folder or of a schedule CSV
+    schedule: str = "none"
+    block: float = 30 * 86400.0  # s, the optimal schedule's blocks
+    u_lower: float = 2e6  # Pa: the design's pressure limits, a margin inside the plant's
+    u_upper: float = 35e6
+    q_max: float | None = None  # m^3/s, the design's well-rate limit (None: none)
+    budget: float = 300.0  # s of optimisation
+    #: the plant the schedule is designed on: the file's [plant] table, whatever
+    #: ``--set`` or a sweep changes later (the nominal model)
+    plant: dict = field(default_factory=dict)
+
+    @property
+    def on(self) -> bool:
+        return self.schedule != "none"
+
+    def block_steps(self, step: float) -> int:
+        """The blocks in communication steps of ``step`` seconds (at least one)."""
+        return max(1, int(round(self.block / step)))
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
     source: str  # file it was read from
-    kind: str  # "closed-loop" | "history"
+    kind: str  # "closed-loop" | "open-loop" | "history"
     start_date: dt.date
     duration: float  # s
     step: float  # s
@@ -107,6 +135,7 @@ class Scenario:
     #: (``plant.NAME``, where it was set) for each FMU parameter set outside the file,
     #: e.g. ("plant.diffusivity", "--set"): errors then name what the user typed
     overridden: tuple[tuple[str, str], ...] = ()
+    feedforward: Feedforward = Feedforward()
 
     def origin(self, key: str) -> str:
         """Where the parameter ``key`` (``plant.NAME``) comes from, for an error message:
@@ -160,6 +189,8 @@ def scenario_from_json(d: dict) -> Scenario:
     d["demand"] = tuple(DemandRow(**{k: tup(v) for k, v in row.items()}) for row in d["demand"])
     d["pressure"] = PressureReference(**{k: tup(v) for k, v in d["pressure"].items()})
     d["seismicity"] = SeismicityReference(**{k: tup(v) for k, v in d["seismicity"].items()})
+    if "feedforward" in d:
+        d["feedforward"] = Feedforward(**d["feedforward"])
     return Scenario(**d)
 
 
@@ -251,9 +282,10 @@ class _Reader:
         d = self.data
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
-                 "weights", "references", "geometry", "production", "sweep", "seismicity"}
+                 "weights", "references", "geometry", "production", "sweep", "seismicity",
+                 "feedforward"}
         self.only(d, "", known)
-        kind = self.get(d, "kind", "kind", str, "closed-loop", ("closed-loop", "history"))
+        kind = self.get(d, "kind", "kind", str, "closed-loop", KINDS)
         start = self.get(d, "start", "start", dt.date)
         if isinstance(start, dt.datetime):
             start = start.date()
@@ -273,6 +305,14 @@ class _Reader:
         )
         if kind == "history":
             s = Scenario(**common, spin_up=False)
+        elif kind == "open-loop":
+            spin = self.table("spin_up", ("enabled", "step"))
+            s = Scenario(
+                **common,
+                spin_up=self.get(spin, "enabled", "spin_up.enabled", bool, True),
+                spin_up_step=self.duration(spin, "step", "spin_up.step", "1d"),
+                demand=self.demand_rows(), **self.weights(), sweep=self.sweep(),
+                feedforward=self.feedforward(common["plant"], required=True))
         else:
             spin = self.table("spin_up", ("enabled", "step"))
             refs = self.table("references", ("pressure", "seismicity"))
@@ -288,9 +328,41 @@ class _Reader:
                 pressure=self.pressure(refs.get("pressure", {})),
                 seismicity=self.seismicity(refs.get("seismicity", {})),
                 sweep=self.sweep(),
+                feedforward=self.feedforward(common["plant"]),
             )
         _check_run_fields(s, str(self.path))
         return s
+
+    def feedforward(self, plant: dict, required: bool = False) -> Feedforward:
+        where = "feedforward"
+        table = self.table(where, ("schedule", "block", "u_lower", "u_upper", "q_max",
+                                   "budget"))
+        schedule = self.get(table, "schedule", f"{where}.schedule", str, "none")
+        if schedule not in ("none", "optimal"):
+            path = (self.path.parent / schedule).resolve()
+            if not path.exists():
+                raise self.error(f"{where}.schedule", f"expected \"optimal\", \"none\" or a "
+                                                      f"file or folder, got {schedule!r} (looked "
+                                                      f"for {path})")
+            schedule = str(path)
+        if required and schedule == "none":
+            raise self.error(f"{where}.schedule", "missing: an open-loop scenario replays a "
+                                                  "schedule (\"optimal\" or a file)")
+        ff = Feedforward(
+            schedule=schedule, block=self.duration(table, "block", f"{where}.block", "30d"),
+            u_lower=self.get(table, "u_lower", f"{where}.u_lower", float, 2e6),
+            u_upper=self.get(table, "u_upper", f"{where}.u_upper", float, 35e6),
+            q_max=self.get(table, "q_max", f"{where}.q_max", float, None),
+            budget=self.duration(table, "budget", f"{where}.budget", "5min"),
+            plant=dict(plant))
+        if not ff.u_lower < ff.u_upper:
+            raise self.error(f"{where}.u_lower", f"must be below u_upper ({ff.u_upper:g} Pa), "
+                                                 f"got {ff.u_lower:g}")
+        if ff.q_max is not None and not ff.q_max > 0:
+            raise self.error(f"{where}.q_max", f"must be positive, got {ff.q_max:g}")
+        if not ff.budget > 0 or not ff.block > 0:
+            raise self.error(where, "block and budget must be positive")
+        return ff
 
     def sweep(self) -> dict:
         ranges = dict(SWEEP_DEFAULTS)
@@ -399,7 +471,7 @@ class _Reader:
         self.only(table, where, ("profile", "duration", "target", "steepness", "value",
                                  "times", "values", "smoothing"))
         profile = self.get(table, "profile", f"{where}.profile", str, "sigmoid",
-                           ("sigmoid", "constant", "series", "demand-mean"))
+                           ("sigmoid", "constant", "series", "demand-mean", "feedforward"))
         target = self.get(table, "target", f"{where}.target", (str, float), "mass-balance")
         if isinstance(target, str) and target not in TARGETS:
             raise self.error(f"{where}.target", f"expected one of {', '.join(TARGETS)} or a "
@@ -421,7 +493,7 @@ class _Reader:
             raise self.error(where, "expected a table")
         self.only(table, where, ("profile", "value", "times", "values"))
         profile = self.get(table, "profile", f"{where}.profile", str, "constant",
-                           ("constant", "series"))
+                           ("constant", "series", "feedforward"))
         value = self.get(table, "value", f"{where}.value", (str, float), "background")
         if isinstance(value, str) and value != "background":
             raise self.error(f"{where}.value", f"expected \"background\" or a rate in "
@@ -445,7 +517,7 @@ def _check_run_fields(s: Scenario, where: str) -> None:
         fail("record_every", f"must be a positive integer, got {s.record_every!r}")
     if s.step > s.duration:
         fail("step", f"the step ({s.step:g} s) is longer than the duration ({s.duration:g} s)")
-    if s.kind == "closed-loop":
+    if s.kind != "history":
         if len(s.demand) > 2:
             fail("demand", f"at most 2 demand rows are supported, got {len(s.demand)}")
         if s.weights == "given" and len(s.weight_values) != len(s.demand):
@@ -453,3 +525,8 @@ def _check_run_fields(s: Scenario, where: str) -> None:
                                    f"got {len(s.weight_values)}")
         if not s.transient >= 0:
             fail("transient", "must not be negative")
+    if s.kind == "closed-loop" and not s.feedforward.on:
+        for name, spec in (("pressure", s.pressure), ("seismicity", s.seismicity)):
+            if spec.profile == "feedforward":
+                fail(f"references.{name}.profile", "\"feedforward\" follows the schedule's "
+                     "own trajectory: it needs [feedforward] schedule")

@@ -82,6 +82,13 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
                              "(engine='fmu'); plant_fmu.uncontrolled.run_history is its "
                              "pure-model twin")
         return run_history(s, fmus, observers, build, blas_threads)
+    if s.kind == "open-loop":
+        if engine != "fmu":
+            raise ValueError("an open-loop scenario runs through the plant FMU only "
+                             "(engine='fmu'); cosim.optimise.replay is its pure-model twin")
+        from .open_loop import run_open_loop
+        with _blas(blas_threads):
+            return run_open_loop(s, fmus, observers, cache, build, record)
     return run_closed_loop(s, engine=engine, fmus=fmus, observers=observers, cache=cache,
                            build=build, record=record, blas_threads=blas_threads)
 
@@ -146,7 +153,12 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     spin = _spin_up(setup, engine, plant_path, cache) if resume is None else \
         SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
-    external = closed_loop.external_samples(setup, start)
+    schedule = None
+    if scenario.feedforward.on:
+        from .feedforward import schedule_of
+        schedule = schedule_of(scenario)
+    external = closed_loop.external_samples(setup, start, schedule)
+    n_ff = closed_loop.feedforward_wells(setup)
     p = setup.controller_params
     pp = setup.plant_params
     metrics = LoopMetrics(m_u, regions.n, setup.n_r, setup.W, p["gamma10"], p["R0star"],
@@ -170,7 +182,7 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                 FmuInstance(controller_path, "controller") as controller:
             instances = {"plant": plant, "controller": controller}
             master = Master(instances, closed_loop.connections(m_u, regions.n),
-                            closed_loop.external_inputs(m_u), scenario.ordering)
+                            closed_loop.external_inputs(m_u, n_ff), scenario.ordering)
             columns, units = master.columns, master.units
             dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                                  spin.baseline)
@@ -186,12 +198,15 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                 master.simulate(grid, external, dispatch, first)
             steps_wall = _observed(dispatch, run)
     else:
-        columns, units = inprocess_columns(closed_loop.external_inputs(m_u), setup)
+        columns, units = inprocess_columns(closed_loop.external_inputs(m_u, n_ff), setup)
         dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                              spin.baseline)
         steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch))
     loop_wall = time.perf_counter() - loop_wall
     summary = _summary(setup, metrics, spin, engine, start.storage)
+    if schedule is not None:
+        from .open_loop import design_figures
+        summary["feedforward_design"] = design_figures(schedule.summary)
     summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
     return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline)

@@ -103,11 +103,12 @@ def restart_seismicity(master: Master, background_rate: float,
                                                 geometry)})
 
 
-def plant_alone(plant: FmuInstance) -> Master:
-    """The master over one plant instance, its well rates fed from outside."""
+def plant_alone(plant: FmuInstance, record_external: bool = False) -> Master:
+    """The master over one plant instance, its well rates fed from outside (and recorded
+    as ``plant.Q[j]`` columns when ``record_external``)."""
     n_wells = sum(1 for v in plant.description.modelVariables if v.causality == "input")
     return Master({"plant": plant}, [], [f"plant.Q[{j + 1}]" for j in range(n_wells)],
-                  record_external=False)
+                  record_external=record_external)
 
 
 class _Baseline(Observer):

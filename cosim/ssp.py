@@ -88,15 +88,21 @@ def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) 
     plant_fmu, controller_fmu, signals_fmu = locate_fmus(
         fmu_dir, build, ("ReservoirPlant", "SuperTwistingController", "ScenarioSignals"))
     spin = spin_up_fmu(plant_fmu, setup, baseline=False)
-    m_u = output_regions().m - 1
+    m_u, n = output_regions().m - 1, output_regions().n
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
-    external = closed_loop.external_samples(setup, start)
+    schedule = None
+    if scenario.feedforward.on:
+        from .feedforward import schedule_of
+        schedule = schedule_of(scenario)
+    external = closed_loop.external_samples(setup, start, schedule)
+    if not closed_loop.feedforward_wells(setup):  # the table always has Q_ff: here 0
+        external = np.hstack([external, np.zeros((len(external), n))])
     # the first row (initialization) holds the samples of t0; then the row at t_k those of
     # t_k+1 (module docstring). The SSP's clock starts at the scenario's start.
     times = np.concatenate([[-setup.step], setup.t_rel])
     lead = np.vstack([external[:1], external[1:], external[-1:]])
     table = io.StringIO()
-    table.write(",".join(["time"] + signal_names(m_u)) + "\n")
+    table.write(",".join(["time"] + signal_names(m_u, n)) + "\n")
     np.savetxt(table, np.column_stack([times, lead]), delimiter=",", fmt="%.17g")
     root = Element("ssd:SystemStructureDescription",
                    {**{f"xmlns:{k}": v for k, v in NS.items()}, "version": "1.0",
@@ -120,7 +126,8 @@ def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) 
                                     "type": "application/x-fmu-sharedlibrary"})
             _parameters(component, values, _connectors(component, path))
         wiring = closed_loop.connections(m_u, output_regions().n) + [
-            closed_loop.Connection(f"signals.{n}", f"controller.{n}") for n in signal_names(m_u)]
+            closed_loop.Connection(f"signals.{v}", f"controller.{v}")
+            for v in signal_names(m_u, n)]
         node = SubElement(system, "ssd:Connections")
         for c in wiring:
             (se, sc), (ee, ec) = (x.split(".", 1) for x in (c.source, c.target))

@@ -100,8 +100,13 @@ def _fmu_folder(fmus: dict[str, bytes]) -> Path:
 
 def _fmu_bundle(scenario: Scenario, fmu_dir: Path, build: bool) -> dict[str, bytes]:
     """The closed-loop FMUs the scenario runs on, by path relative to ``fmu_dir`` (its
-    geometry's sub-folder where it names one), for :func:`_fmu_folder` on the workers."""
+    geometry's sub-folder where it names one), for :func:`_fmu_folder` on the workers.
+    A feedforward schedule is computed here first (or read from its cache), so that the
+    workers read it from the cache instead of each computing it again."""
     from .fmus import geometry_dir, locate_fmus
+    if scenario.feedforward.on:
+        from .feedforward import schedule_of
+        schedule_of(scenario)
     base = Path(fmu_dir)
     paths = locate_fmus(base, build, geometry=scenario.geometry)
     sub = geometry_dir(base, scenario.geometry).relative_to(base)
@@ -337,7 +342,9 @@ CASE_SUMMARY = ("events", "events_by_region", "pressure_error_max_after_transien
                 "sr_deviation_max_after_transient_events_per_yr",
                 "sr_deviation_mean_after_transient_events_per_yr", "well_rate_max_m3_per_s",
                 "balance_gap_Mm3", "demand_volume_Mm3", "physical_total_Mm3",
-                "events_uncontrolled", "events_background", "wall_time_s")
+                "events_uncontrolled", "events_background", "wall_time_s",
+                "demand_residual_max_relative", "u_min_MPa", "u_max_MPa", "u_lower_MPa",
+                "u_upper_MPa", "physical", "feedforward_design")
 
 
 def run_case(scenario_json: dict, settings: dict, fmus: dict[str, bytes]) -> dict:
@@ -362,16 +369,36 @@ def run_cases(scenario: Scenario, cases: list[dict], fmu_dir: Path,
               scheduler: str | None = None, workers: int | None = None, progress=None,
               build: bool = True) -> list[dict]:
     """Every case on Dask (a local cluster unless ``scheduler`` names one), in order."""
+    return run_scenario_cases([(scenario, c) for c in cases], fmu_dir, scheduler, workers,
+                              progress, build)
+
+
+def run_scenario_cases(pairs: list[tuple[Scenario, dict]], fmu_dir: Path,
+                       scheduler: str | None = None, workers: int | None = None,
+                       progress=None, build: bool = True) -> list[dict]:
+    """:func:`run_case` of every (scenario, settings) pair on Dask, in order."""
+    fmus: dict[str, bytes] = {}
+    unique = {json.dumps(s.to_json(), sort_keys=True, default=str): s for s, _ in pairs}
+    for s in unique.values():
+        fmus.update(_fmu_bundle(s, fmu_dir, build))
+    return run_tasks(run_case, [(s.to_json(), c) for s, c in pairs], scheduler, workers,
+                     progress, shared=fmus)
+
+
+def run_tasks(fn, arguments: list[tuple], scheduler: str | None = None,
+              workers: int | None = None, progress=None, shared=None) -> list:
+    """``fn(*args)`` (``fn(*args, shared)`` when ``shared`` is given: one object sent
+    once to every worker) for every tuple of ``arguments`` on Dask, in order."""
     from dask.distributed import as_completed
-    fmus = _fmu_bundle(scenario, fmu_dir, build)
-    with _client(scheduler, workers or min(len(cases), os.cpu_count() or 1)) as client:
-        scenario_json = scenario.to_json()
-        fmus_future = client.scatter([fmus], broadcast=True)[0]
-        futures = {client.submit(run_case, scenario_json, c, fmus_future, pure=False): i
-                   for i, c in enumerate(cases)}
-        results = [None] * len(cases)
+    if not arguments:
+        return []
+    with _client(scheduler, workers or min(len(arguments), os.cpu_count() or 1)) as client:
+        extra = () if shared is None else (client.scatter([shared], broadcast=True)[0],)
+        futures = {client.submit(fn, *args, *extra, pure=False): i
+                   for i, args in enumerate(arguments)}
+        results = [None] * len(arguments)
         for n, future in enumerate(as_completed(list(futures)), start=1):
             results[futures[future]] = future.result()
             if progress:
-                progress(n, len(cases))
+                progress(n, len(arguments))
     return results

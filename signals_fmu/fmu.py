@@ -13,19 +13,20 @@ MODEL_IDENTIFIER = "ScenarioSignals"
 TABLE_FILE = "signals.csv"
 
 
-def signal_names(m_u: int) -> list[str]:
+def signal_names(m_u: int, n_wells: int) -> list[str]:
     return [f"r_u[{i + 1}]" for i in range(m_u)] + ["r_R[1]"] \
-        + [f"D[{r + 1}]" for r in range(N_R_MAX)]
+        + [f"D[{r + 1}]" for r in range(N_R_MAX)] + [f"Q_ff[{j + 1}]" for j in range(n_wells)]
 
 
 def signals_table() -> VariableTable:
-    m_u = output_regions().m - 1
-    units = ["Pa"] * m_u + ["1/s"] + ["m3/s"] * N_R_MAX
+    regions = output_regions()
+    m_u, n = regions.m - 1, regions.n
+    units = ["Pa"] * m_u + ["1/s"] + ["m3/s"] * (N_R_MAX + n)
     what = ["pressure reference"] * m_u + ["seismicity-rate reference"] \
-        + ["demand row"] * N_R_MAX
-    return VariableTable([Var(n, "output", "discrete", u, f"{w} {n} (piecewise constant "
+        + ["demand row"] * N_R_MAX + ["feedforward well rate"] * n
+    return VariableTable([Var(v, "output", "discrete", u, f"{w} {v} (piecewise constant "
                               f"from {TABLE_FILE})", depends_on=(), initial_depends_on=())
-                          for n, u, w in zip(signal_names(m_u), units, what)])
+                          for v, u, w in zip(signal_names(m_u, n), units, what)])
 
 
 class ScenarioSignals(TableSlave):

@@ -126,7 +126,9 @@ def test_run_history_and_list(tmp_path, fmu_dir):
     r = cosim("list")
     assert r.returncode == 0
     assert [line.split()[0] for line in r.stdout.splitlines()] == \
-        ["history", "scenario-1", "scenario-1-feasible", "scenario-2", "scenario-2-feasible"]
+        ["history", "scenario-1", "scenario-1-feasible", "scenario-1-feedforward",
+         "scenario-1-optimal", "scenario-2", "scenario-2-feasible", "scenario-2-feedforward",
+         "scenario-2-optimal"]
 
 
 @pytest.mark.parametrize("args,message", [

@@ -33,6 +33,13 @@ maximised by L-BFGS: again any mu gives a valid bound.
 E(Q) >= E(Q^) + grad E(Q^) . (Q - Q^), so E(Q^) + the minimum of the linear term over the
 daily schedules that meet the demand within the box bounds them all. That minimum
 separates by step and is found by filling the cheapest wells first (:func:`linearised`).
+
+**Demand rows** on disjoint wells, sum_{i in S_r} Q_i = D_r at every step
+(``Problem.groups``): the demand, pressure and Lagrangian duals use only the total
+D = sum_r D_r (through the mass balance), which every schedule that meets each row also
+meets. So they stay valid lower bounds for the rows' schedules: bounds of a larger set,
+possibly less tight. The linearised bound takes the rows as they are: its linear
+programme separates by step and by row, each row filling its cheapest wells first.
 """
 from __future__ import annotations
 
@@ -236,21 +243,27 @@ def linearised(p: Problem, events: float, Q: np.ndarray, grad: np.ndarray, q_max
     |Q_k,i| <= q_max: daily ones, or with ``block_steps`` those of Q_k = D_k/n + x_b,
     x_b constant over blocks of that many steps (Q^ must be one). Convexity makes it a
     bound for every such schedule. Each step's (block's) minimum puts every well at its
-    lowest and raises the cheapest first. ``what``: further limits the caller's function
-    accounts for, named in ``covers``."""
-    n = p.n_wells
+    lowest and raises the cheapest first. With demand rows (``p.groups``) each row is met
+    on its own wells, Q_k = share_k + x_b with sum_{i in S_r} x_b,i = 0 for every row:
+    the minimum is the sum of each row's, found the same way. ``what``: further limits
+    the caller's function accounts for, named in ``covers``."""
     starts = np.arange(0, p.n_steps, block_steps or 1)  # a daily schedule: one-step blocks
-    lo, hi = p.block_box(starts, q_max)
+    lo, hi = p.block_box(starts, q_max)  # (n_blocks, n), the same for a row's wells
     G = np.add.reduceat(grad, starts, axis=0)
-    at = Q[starts] - (p.D / n)[starts, None]
+    at = Q[starts] - p.share()[starts]
     kind = f"every {block_steps}-step block schedule" if block_steps else "every schedule"
-    order = np.sort(G, axis=1)
-    width = (hi - lo)[:, None]
-    room = -n * lo[:, None] - width * np.arange(n)  # left for the j-th cheapest
-    fill = np.clip(room, 0.0, width)
-    lp = float((lo[:, None] * order + fill * order).sum())
+    lp = 0.0
+    for g in p.well_groups:
+        n = g.size
+        Gg = G if p.groups is None else G[:, g]
+        low, width = lo[:, g[0]][:, None], (hi - lo)[:, g[0]][:, None]
+        order = np.sort(Gg, axis=1)
+        room = -n * low - width * np.arange(n)  # left for the j-th cheapest
+        fill = np.clip(room, 0.0, width)
+        lp += float((low * order + fill * order).sum())
+    meets = "the demand" if p.groups is None else f"each of the {p.n_rows} demand rows"
     return Bound(events - float((G * at).sum()) + lp,
-                 f"{kind} that meets the demand at every step with |Q_i| <= {q_max:g} m^3/s"
+                 f"{kind} that meets {meets} at every step with |Q_i| <= {q_max:g} m^3/s"
                  + what)
 
 def lagrangian(p: Problem, Q: np.ndarray, multipliers: np.ndarray,

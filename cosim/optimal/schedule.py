@@ -6,13 +6,18 @@ a particular part that meets sum_i Q_i = D_k at every step k plus a null-space p
 constant over blocks of whole steps (30 days by default). The null-space part is written
 x_b = N z_b with N an orthonormal basis of {x : sum_i x_i = 0}, so z is free.
 
+With several demand rows on disjoint wells S_r (:class:`cosim.optimal.problem.Problem`),
+sum_{i in S_r} Q_k,i = D_r,k: the particular part is each well's equal share of its row,
+D_r,k / |S_r| (``Problem.share``), and N spans {x : sum_{i in S_r} x_i = 0 for every r},
+the null space of the rows' 0/1 matrix; the box projection runs row by row.
+
 E(Q) is convex (cosim.optimal.events), so a local minimum is the global one.
 Without well-rate limits z is free and L-BFGS minimises E over it. Limits:
   * well rates |Q_k,i| <= Q_max are a box on x_b, from the block's largest and smallest
-    demand. With the sum condition each block's set is a box cut by a plane, onto which
-    projection is a one-dimensional search (:func:`project_box`), so the spectral projected
-    gradient method (Birgin, Martinez and Raydan 2000, non-monotone line search) keeps
-    every iterate exactly feasible;
+    demand. With the sum condition each block's set is a box cut by a plane (one a row),
+    onto which projection is a one-dimensional search a row (:func:`project_box`), so the
+    spectral projected gradient method (Birgin, Martinez and Raydan 2000, non-monotone
+    line search) keeps every iterate exactly feasible;
   * pressures u_lower <= u_s,n <= u_upper at every node and sub-step: all 2 x S x N
     constraints at once, as an augmented Lagrangian term (Powell-Hestenes-Rockafellar)
     tightened over outer rounds. It costs one more term in the adjoint pass (the penalty's
@@ -47,8 +52,13 @@ class Blocks:
         K, n = p.n_steps, p.n_wells
         self.starts = np.arange(0, K, self.steps)
         self.index = np.arange(K) // self.steps
-        self.N = null_space(np.ones((1, n)))  # (n, n - 1), orthonormal
-        self.base = np.repeat(p.D[:, None] / n, n, axis=1)
+        rows = np.zeros((p.n_rows, n))  # W: 1 on each row's wells
+        for r, g in enumerate(p.well_groups):
+            rows[r, g] = 1.0
+        self.N = null_space(rows)  # (n, n - n_r), orthonormal
+        self.base = p.share()
+        #: the rows' wells for the box projection (None: one row over every well)
+        self.groups = p.groups
 
     @property
     def n_blocks(self) -> int:
@@ -71,14 +81,31 @@ class Blocks:
         return np.add.reduceat(grad_Q, self.starts, axis=0)
 
     def box(self, q_max: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) of x_b so that |Q_k,i| <= q_max on every step of block b."""
-        lo, hi = self.problem.block_box(self.starts, q_max)
-        return lo[:, None], hi[:, None]
+        """(lo, hi) (n_blocks, n) of x_b so that |Q_k,i| <= q_max on every step of block b."""
+        return self.problem.block_box(self.starts, q_max)
+
+    def project(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """:func:`project_box` onto this parametrisation's set: each row's sum 0."""
+        return project_box(x, lo, hi, self.groups)
 
 
-def project_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def project_box(x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                groups=None) -> np.ndarray:
     """The nearest x' with sum x'_b = 0 and lo <= x'_b <= hi, row by row: x'_b =
-    clip(x_b - tau_b), tau_b found by bisection (the sum is monotone in tau)."""
+    clip(x_b - tau_b), tau_b found by bisection (the sum is monotone in tau).
+    ``groups``: index arrays of disjoint sets of columns (the demand rows' wells); then
+    the sum over each set is 0 instead, each set projected on its own (the set is a
+    product of one such set a group), the columns of no group left as they are."""
+    if groups is None:
+        return _project_one(x, lo, hi)
+    lo, hi = np.broadcast_to(lo, x.shape), np.broadcast_to(hi, x.shape)
+    out = np.array(x, float, copy=True)
+    for g in groups:
+        out[:, g] = _project_one(x[:, g], lo[:, g], hi[:, g])
+    return out
+
+
+def _project_one(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     lo, hi = np.broadcast_to(lo, x.shape), np.broadcast_to(hi, x.shape)
     a = (x - hi).min(axis=1)  # sum(clip(x - a)) >= 0
     b = (x - lo).max(axis=1)  # sum(clip(x - b)) <= 0
@@ -266,7 +293,7 @@ def optimise(problem: Problem, block_steps: int = 30, q_max: float | None = None
     x = x0.copy() if x0 is not None else np.zeros((blocks.n_blocks, p.n_wells))
     if q_max is not None:
         box = blocks.box(q_max)
-        project = lambda v: project_box(v, *box)
+        project = lambda v: blocks.project(v, *box)
     iterations, violations, stopped = 0, [], False
     for _ in range(rounds if pressure_limits is not None else 1):
         try:

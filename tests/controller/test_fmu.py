@@ -124,6 +124,37 @@ def scenario2_parameters():
     return reals, {"n_demand": 2, "rate_limit": 1}
 
 
+def feedforward(k):
+    """A schedule Q_ff at t_k that does not meet the demand: only its part with W x = 0
+    may pass."""
+    return 0.2 * np.sin(np.arange(1, 30) * (1 + 0.01 * k))
+
+
+def test_fmu_with_feedforward_equals_pure_law(fmu):
+    steps, W, Q_max = 90, W2, 0.08
+    reals, integers = scenario2_parameters()
+    inst = Instance(fmu, reals=reals, integers=integers)
+    ctrl = SampledSuperTwisting(SuperTwistingLaw(
+        nominal_B0(REGIONS, SI["beta0"], PLANT.thickness), SI["K1"], SI["K2"], SI["l"], W,
+        Q_max))
+    for k in range(steps + 1):
+        y_u, y_R, r_u, r_R, D = inputs(k)
+        inst.set_inputs(y_u, y_R, r_u, r_R, D)
+        inst.f.setReal(inst.vrs("Q_ff", 29), list(feedforward(k)))
+        sigma = tracking_errors(y_u, [y_R], r_u, [r_R], SI["gamma10"], SI["R0star"])
+        if k == 0:
+            inst.f.exitInitializationMode()
+            ref = ctrl.start(sigma, D, feedforward(k))
+        else:
+            inst.f.doStep(currentCommunicationPoint=(k - 1) * H, communicationStepSize=H)
+            ref = ctrl.step(H, sigma, D, feedforward(k))
+        got = inst.outputs()
+        assert np.array_equal(got["Q"], ref.Q)
+        # 0.08 m^3/s cannot deliver this demand: the residual is reported, not hidden
+        assert np.array_equal(got["demand_residual"], W @ ref.Q - D)
+    inst.close()
+
+
 # ----- description ----------------------------------------------------------------------
 def test_model_description_validates(fmu):
     path, md, _, vr = fmu
@@ -138,7 +169,7 @@ def test_output_dependencies_are_declared_honestly(fmu):
     _, md, _, _ = fmu
     deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     inputs_ = {v.name for v in md.modelVariables if v.causality == "input"}
-    assert len(inputs_) == 14
+    assert len(inputs_) == 14 + 29  # y, r, D and the feedforward Q_ff[1..29]
     assert deps["Q[17]"] == inputs_ and deps["demand_residual[1]"] == inputs_
     assert deps["sigma[2]"] == {"y_u[2]", "r_u[2]"} and deps["sigma[6]"] == {"y_R[1]", "r_R[1]"}
     assert deps["nu[3]"] == set()  # nu(t+H) uses only samples held from earlier calls

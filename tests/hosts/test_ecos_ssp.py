@@ -51,10 +51,26 @@ def _csv_config(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["scenario-1", pytest.param("scenario-2",
-                                                            marks=pytest.mark.long)])
+def with_feedforward(tmp_path: Path, days: int):
+    """scenario-1 with a feedforward schedule from a file: a well pattern that changes
+    every step (only its part with W Q_ff = 0 reaches the wells)."""
+    k = np.arange(days)[:, None]
+    Q = 0.3 * np.sin(0.1 * k + np.arange(1, 30)[None, :])
+    lines = ["time," + ",".join(f"Q[{j + 1}]" for j in range(29)), "s" + ",m3/s" * 29]
+    lines += [",".join(map(repr, [86400.0 * i, *row])) for i, row in enumerate(Q.tolist())]
+    (tmp_path / "schedule.csv").write_text("\n".join(lines) + "\n")
+    base = Path(load_scenario("scenario-1").source).read_text()
+    toml = base.replace("[weights]", "[feedforward]\nschedule = \"schedule.csv\"\n\n[weights]")
+    (tmp_path / "feedforward.toml").write_text(toml.replace(
+        'name = "scenario-1"', 'name = "feedforward"'))
+    return load_scenario(tmp_path / "feedforward.toml")
+
+
+@pytest.mark.parametrize("name", ["scenario-1", "feedforward",
+                                  pytest.param("scenario-2", marks=pytest.mark.long)])
 def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_path):
-    s = load_scenario(name).with_options(duration=90 * 86400.0, ordering="jacobi")
+    s = with_feedforward(tmp_path, 91) if name == "feedforward" else load_scenario(name)
+    s = s.with_options(duration=90 * 86400.0, ordering="jacobi")
     ssp = tmp_path / f"{name}.ssp"
     exp = write_ssp(s, ssp, fmu_dir)
     assert exp["steps"] >= 10  # ecos 0.7.2 divides by zero below 10 steps
@@ -79,8 +95,10 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
             a = theirs[:, col[f"{instance}::{v}[REAL]"]]
             b = ours[:, names.index(f"{instance}.{v}")]
             # ecos's CSV has 6 decimals; beyond them, a few ulps of reassociation (the
-            # dense plant map's matvec in ecos's process)
-            tol = 5.01e-7 + 1e-13 * np.abs(b)
+            # dense plant map's matvec in ecos's process). sigma = y - r inherits the
+            # absolute error of the pressures (~20 MPa) it is the difference of.
+            scale = ours[:, names.index("plant.y_u[1]")] if v.startswith("sigma") else b
+            tol = 5.01e-7 + 1e-13 * np.abs(scale)
             assert np.all(np.abs(a - b) <= tol), (instance, v, np.max(np.abs(a - b)))
 
 
@@ -90,4 +108,5 @@ def test_fmpy_reads_the_ssp(fmu_dir, tmp_path):
     write_ssp(s, tmp_path / "s.ssp", fmu_dir)
     ssd = read_ssd(str(tmp_path / "s.ssp"))
     assert [c.name for c in ssd.system.elements] == ["plant", "controller", "signals"]
-    assert len(ssd.system.connections) == 5 + 1 + 29 + 8
+    # y_u, y_R, Q, and the signals: r_u, r_R, D[1..2] and Q_ff[1..29]
+    assert len(ssd.system.connections) == 5 + 1 + 29 + 8 + 29

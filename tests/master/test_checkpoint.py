@@ -126,3 +126,24 @@ def test_resume_of_nothing_is_one_clear_error(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "run.json: no run to resume here" in r.stderr
     assert r.stderr.count("\n") == 1
+
+
+def test_a_feedforward_run_resumed_from_its_checkpoint_is_identical(fmu_dir, tmp_path):
+    """The controller's state holds the held Q_ff sample; a wrong plant (beta 25 % low)
+    makes sigma and nu non-trivial."""
+    from tests.master.test_feedforward import short
+    s = short("scenario-1-optimal", days=150).with_options(
+        overrides={"plant": {"compressibility": 0.75 * 5.7e-10}})
+    run_into(s, tmp_path / "ref", fmu_dir)
+    out = tmp_path / "resumed"
+    _interrupted_run(s, fmu_dir, out)
+    resume(out)
+    assert (out / "results.csv").read_bytes() == (tmp_path / "ref" / "results.csv").read_bytes()
+    # the means after the transient are summed over the observers' blocks, which a resume
+    # cuts elsewhere: equal to the last bits, not bitwise
+    ref, got = _summary(tmp_path / "ref"), _summary(out)
+    for key, value in ref.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
+        elif key != "source":
+            assert got[key] == value, key

@@ -20,7 +20,9 @@ scale = -1.0
 
 def test_builtins_load_with_the_paper_settings():
     assert set(builtin_scenarios()) == {"history", "scenario-1", "scenario-2",
-                                        "scenario-1-feasible", "scenario-2-feasible"}
+                                        "scenario-1-feasible", "scenario-2-feasible",
+                                        "scenario-1-optimal", "scenario-2-optimal",
+                                        "scenario-1-feedforward", "scenario-2-feedforward"}
     s1, s2 = load_scenario("scenario-1"), load_scenario(None)
     assert s1 == s2  # the default is scenario-1
     assert s1.start_date.isoformat() == "1991-12-01" and s1.step == 86400.0

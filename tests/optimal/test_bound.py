@@ -100,7 +100,9 @@ def test_relaxation_is_below_the_events_of_each_schedule(p_year):
     for Q in random_schedules(p, seed=12, count=4) + [equal_split(p)]:
         delta = depletion(p, Q)
         assert np.abs(delta @ p.w - Delta).max() <= 1e-9 * np.abs(Delta).max()
-        np.testing.assert_allclose(mass_feasible(p, delta), delta, rtol=0, atol=1e-6)
+        # the shift is the mass-balance residual just checked: round-off of delta's size
+        np.testing.assert_allclose(mass_feasible(p, delta), delta, rtol=0,
+                                   atol=1e-13 * np.abs(delta).max() * p.n_nodes)
         assert relaxed_events(p, delta) == pytest.approx(F(p, delta), rel=1e-12)
         assert relaxed_events(p, delta) <= events(p, Q)
 

@@ -120,10 +120,10 @@ def test_any_inputs_are_stepped_or_refused_with_the_state_kept(running, data):
 
 
 def _sensible_input(name: str):
-    """Well rates and demands |.| <= 10 m3/s, pressures 1..50 MPa, seismicity rates
+    """Well rates, feedforward rates and demands |.| <= 10 m3/s, pressures 1..50 MPa, seismicity rates
     0.01..100 events/yr."""
     kind = name.split("[")[0]
-    if kind in ("Q", "D"):
+    if kind in ("Q", "D", "Q_ff"):
         return st.floats(-WELL_RATE, WELL_RATE)
     if kind in ("y_u", "r_u"):
         return st.floats(1 * MPA, 50 * MPA)
