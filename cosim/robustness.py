@@ -138,7 +138,10 @@ def medians(rows: list[dict]) -> dict:
     ok = [r for r in rows if all("events" in r.get(c, {}) for c in COLUMNS[:2])
           and r["bound"]]
     physical = [r for r in ok if r["closed_loop"]["violation_MPa"] <= 1e-3]
-    out = {"plants": len(rows), "compared": len(ok), "closed_loop_physical": len(physical)}
+    out = {"plants": len(rows), "compared": len(ok), "closed_loop_physical": len(physical),
+           # a plant with no bound has no schedule within the limits: it says why
+           "without_bound": {str(r["sample"]): r.get("bound_error") for r in rows
+                             if not r["bound"]}}
     for label, group in (("all", ok), ("physical", physical)):
         out[label] = {
             **{f"{c}_ratio_to_bound": med(r[c].get("ratio_to_bound") for r in group
