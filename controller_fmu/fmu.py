@@ -17,19 +17,20 @@ ModelStructure):
 A master therefore steps the plant over [t, t+H] with Q(t), sets y(t+H) on the
 controller, calls its doStep(t, H) and reads Q(t+H).
 
-Refusals follow :mod:`fmi_facade.slave`. A non-finite input, or a result that would not
-be finite, makes doStep return fmi2Discard with the state unchanged and a log message
-naming the input. An invalid parameter is logged at fmi2ExitInitializationMode with
-status fmi2Error ("invalid parameters: ..." naming the violated condition). The
-instance then enters the error state, and every later doStep is discarded with that
-reason. A non-finite initial input is logged the same way at
-fmi2ExitInitializationMode, and the instance stays in initialization mode.
+Refusals follow :mod:`fmi_facade.slave`. A non-finite input makes doStep return
+fmi2Discard with the state unchanged and a log message naming the input; a command or
+nu that would not be finite although the inputs are finite is fmi2Error, the state
+unchanged too. An invalid parameter (outside its declared range, or breaking a
+condition of the law) is logged at fmi2ExitInitializationMode with status fmi2Error
+("invalid parameters: ..." naming it). The instance then enters the error state, and
+every later doStep is refused with that reason. A non-finite initial input is logged the
+same way at fmi2ExitInitializationMode, and the instance stays in initialization mode.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from fmi_facade.slave import TableSlave, all_finite
+from fmi_facade.slave import StepFailed, TableSlave, all_finite
 from reservoir.regions import output_regions
 
 from .configure import build_law
@@ -138,7 +139,7 @@ class SuperTwistingController(TableSlave):
         out = ctrl.step(h, *samples)
         if not (all_finite(out.Q) and all_finite(ctrl.nu)):
             ctrl.restore(saved)
-            return "the command or nu would not be finite"
+            return StepFailed("the command or nu would not be finite")
         self._write(out)
         return None
 

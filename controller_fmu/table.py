@@ -26,9 +26,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from fmi_facade.variables import POSITIVE, Var, VariableTable, vector
+from fmi_facade.variables import Var, VariableTable, vector
 from reservoir.parameters import PlantParameters
 from reservoir.regions import N_R_MAX, OutputRegions, output_regions, regions_by_digest
+from reservoir.units import SECONDS_PER_YEAR
 
 from .gains import PAPER_PRESSURE_UNIT, PAPER_TIME_UNIT, PaperGains
 from .nominal import nominal_B0
@@ -36,6 +37,32 @@ from .weights import optimise_weights, scenario_pattern
 
 #: default bound on the seismicity rate in the wells' supports, for eq:constants [R*]
 R_BOUND_IN_BACKGROUND_RATES = 100.0
+
+#: Each parameter's range, declared as min and max in the modelDescription and refused
+#: outside at fmi2ExitInitializationMode. The nominal plant's quantities have the plant
+#: FMU's physical ranges (a test keeps them equal); the others admit every shipped study
+#: (tests/robustness/test_parameter_ranges.py) with orders of magnitude to spare.
+RANGES = {
+    # Levant's tuning K1 = 1.5 sqrt(L), K2 = 1.1 L, with L from 1e-12 to 1e6 units P/T^2
+    "K1": dict(min=1e-12, max=1e6), "K2": dict(min=1e-12, max=1e6),
+    "l": dict(min=-1.0, max=0.0),  # eq:Q
+    "gain_pressure_unit": dict(min=1.0, max=1e9),  # 1 Pa .. 1 GPa
+    "gain_time_unit": dict(min=1.0, max=100 * SECONDS_PER_YEAR),  # 1 s .. a century
+    "beta0": dict(min=1e-12, max=1e-6), "beta": dict(min=1e-12, max=1e-6),
+    "thickness": dict(min=1.0, max=1e4),
+    # a weight of sigma_R (the paper's 5.52e4 1/MPa is no gamma_1 of the plant's range)
+    "gamma10": dict(min=1e-9, max=1e3),
+    "R0star": dict(min=1e-14, max=1e-2),
+    "gamma1_max": dict(min=1e-9, max=1e-3),
+    "R_bound": dict(min=1e-14, max=1.0),
+    "n_demand": dict(min=0, max=N_R_MAX),
+    # participations of order 1 (the W search keeps them in [0.8, 1.2])
+    "W": dict(min=-1e3, max=1e3),
+    # the share of a well's support inside the region
+    "B0_incidence": dict(min=0.0, max=1.0),
+    "rate_limit": dict(min=0, max=1),
+    "Q_max": dict(min=1e-6, max=1e6),  # 0.09 m3/d .. far beyond any field
+}
 
 
 def default_weights(regions: OutputRegions | None = None) -> np.ndarray:
@@ -122,49 +149,52 @@ def _controller_table(digest: str) -> VariableTable:
 
     rows += [param(f"K1[{i + 1}]", "1", f"K1 diagonal entry {i + 1} in the normalised form "
                    f"(eq:Qr, eq:ks; see gain_pressure_unit, gain_time_unit)", gains.K1,
-                   min=POSITIVE) for i in range(m)]
+                   **RANGES["K1"]) for i in range(m)]
     rows += [param(f"K2[{i + 1}]", "1", f"K2 diagonal entry {i + 1} in the normalised form "
-                   f"(eq:Qr, eq:ks)", gains.K2, min=POSITIVE) for i in range(m)]
+                   f"(eq:Qr, eq:ks)", gains.K2, **RANGES["K2"]) for i in range(m)]
     rows += [
         param("l", "1", "exponent parameter l of eq:Q: -1 super-twisting, 0 linear PI",
-              gains.l, min=-1.0, max=0.0),
+              gains.l, **RANGES["l"]),
         param("gain_pressure_unit", "Pa", "pressure unit P of the normalised gains: "
               "K1_SI = K1 P^(1-1/(1-l)) / T", PAPER_PRESSURE_UNIT, display_unit="MPa",
-              min=POSITIVE),
+              **RANGES["gain_pressure_unit"]),
         param("gain_time_unit", "s", "time unit T of the normalised gains: "
               "K2_SI = K2 P^(1-(1+l)/(1-l)) / T^2", PAPER_TIME_UNIT, display_unit="d",
-              min=POSITIVE),
+              **RANGES["gain_time_unit"]),
         param("beta0", "1/Pa", "nominal compressibility beta0 in B0 (eq:B01)",
-              gains.beta0_ratio * plant.compressibility, display_unit="1/MPa", min=POSITIVE),
+              gains.beta0_ratio * plant.compressibility, display_unit="1/MPa",
+              **RANGES["beta0"]),
         param("beta", "1/Pa", "compressibility assumed for the plant; checked beta0 < 2 beta "
-              "(eq:constants)", plant.compressibility, display_unit="1/MPa", min=POSITIVE),
+              "(eq:constants)", plant.compressibility, display_unit="1/MPa", **RANGES["beta"]),
         param("thickness", "m", "reservoir thickness h: V_i = h A_i in B0 (appendix B)",
-              plant.thickness, min=POSITIVE),
+              plant.thickness, **RANGES["thickness"]),
         param("gamma10", "1/Pa", "nominal gamma1 in sigma_R (eq:error)",
-              gains.gamma10_per_mpa / PAPER_PRESSURE_UNIT, display_unit="1/MPa", min=POSITIVE),
+              gains.gamma10_per_mpa / PAPER_PRESSURE_UNIT, display_unit="1/MPa",
+              **RANGES["gamma10"]),
         param("R0star", "1/s", "nominal background rate R*0 in sigma_R (eq:error)",
-              plant.background_rate, display_unit="events/yr", min=POSITIVE),
+              plant.background_rate, display_unit="events/yr", **RANGES["R0star"]),
         param("gamma1_max", "1/Pa", "upper bound gamma1^M of gamma1, for eq:constants",
-              plant.gamma1_max, display_unit="1/MPa", min=POSITIVE),
+              plant.gamma1_max, display_unit="1/MPa", **RANGES["gamma1_max"]),
         param("R_bound", "1/s", "assumed upper bound of the seismicity rate in the well "
               "supports of the SR region, for eq:constants",
               R_BOUND_IN_BACKGROUND_RATES * plant.background_rate, display_unit="events/yr",
-              min=POSITIVE),
+              **RANGES["R_bound"]),
         param("n_demand", "1", f"number of demand rows used, 0..{N_R_MAX} (0: eq:Q)", 1,
-              type="Integer", min=0, max=N_R_MAX),
+              type="Integer", **RANGES["n_demand"]),
     ]
     W = default_weights(regions)
     rows += [param(f"W[{r + 1},{j + 1}]", "1", f"participation of well "
                    f"{regions.well_names[j]} in demand row {r + 1} (eq:restriction)",
-                   float(W[r, j])) for r in range(N_R_MAX) for j in range(n)]
+                   float(W[r, j]), **RANGES["W"]) for r in range(N_R_MAX) for j in range(n)]
     rows += [param(f"B0_incidence[{i + 1},{j + 1}]", "1", f"weight of well "
                    f"{regions.well_names[j]} in B0 row {regions.names[i]} (eq:B01: 1 if its "
-                   f"support lies in the region)", float(regions.incidence[i, j]))
+                   f"support lies in the region)", float(regions.incidence[i, j]),
+                   **RANGES["B0_incidence"])
              for i in range(m) for j in range(n)]
     rows += [
         param("rate_limit", "1", "1: enforce |Q_i| <= Q_max with anti-windup; 0: no limit",
-              0, type="Integer", min=0, max=1),
+              0, type="Integer", **RANGES["rate_limit"]),
         param("Q_max", "m3/s", "well-rate limit, used when rate_limit = 1", 1.0,
-              display_unit="m3/d", min=POSITIVE),
+              display_unit="m3/d", **RANGES["Q_max"]),
     ]
     return VariableTable(rows)

@@ -4,8 +4,10 @@ The spin-up (1963 to the scenario's start) and the uncontrolled baseline are the
 for every run with the same plant, production history, grid and FMU, yet cost about as
 much as the closed loop. :class:`SpinUpCache` keeps them in a folder, one file per key.
 The key is the sha256 of everything they depend on: the engine and the plant FMU's
-sha256 (the in-process model's source fingerprint otherwise), every plant parameter,
-the geometry digest, the production data, the spin-up flag and step, t0, H and n.
+identity (:func:`cosim.fmus.fmu_identity`, the one a checkpointed run records; the
+in-process model's sources otherwise), the numpy and scipy versions, every plant
+parameter, the geometry digest, the production data, the spin-up flag and step, t0, H
+and n.
 A hit returns bitwise what a fresh spin-up would (a test asserts it): the state is the
 FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
 
@@ -36,15 +38,20 @@ _KIND, _VERSION = "cosim-spin-up", "v1"
 
 
 def spin_up_key(setup, engine: str, plant_fmu: Path | None) -> str:
+    import scipy
+
+    from reservoir.regions import output_regions
+
+    from .fmus import fmu_identity, packages, sources_digest
     s, p = setup.scenario, setup.production
     if plant_fmu is not None:
-        source = hashlib.sha256(Path(plant_fmu).read_bytes()).hexdigest()
+        source = fmu_identity(plant_fmu, "ReservoirPlant", s.geometry)
     else:
-        from fmi_facade.build import fingerprint
-        from plant_fmu.build import PACKAGES
-        source = fingerprint(PACKAGES, extra="inprocess")
-    from reservoir.regions import output_regions
-    key = {"engine": engine, "source": source, "plant": asdict(setup.plant_params),
+        source = sources_digest(packages()["ReservoirPlant"], extra="inprocess")
+    # the FMU's identity leaves out the interpreter; these decide a spin-up's last bits
+    versions = [np.__version__, scipy.__version__]
+    key = {"engine": engine, "source": source, "versions": versions,
+           "plant": asdict(setup.plant_params),
            "geometry": setup.regions.digest if setup.regions else output_regions().digest,
            "production": hashlib.sha256(np.asarray(p.years).tobytes()
                                         + np.asarray(p.bcm_per_year).tobytes()).hexdigest(),

@@ -71,6 +71,19 @@ def load(args):
         record_every=args.record_every, overrides=_set_overrides(args.set))
 
 
+def _out(args, scenario, suffix: str = "") -> Path:
+    """``--out``, or by default results/NAME[suffix]: never outside results/ (a scenario
+    file's name is checked when it is read; this also holds for one made in Python)."""
+    if args.out:
+        return Path(args.out)
+    from .scenario import ScenarioError, folder_name_problem
+    problem = folder_name_problem(scenario.name)
+    if problem:
+        raise ScenarioError(f"{scenario.source}: name: {problem} (it names the folder "
+                            f"results/NAME)")
+    return Path("results") / f"{scenario.name}{suffix}"
+
+
 def _say(text: str) -> None:
     print(f"cosim: {text}", file=sys.stderr, flush=True)
 
@@ -113,7 +126,7 @@ def cmd_run(args) -> int:
     from .folder import check_writable, run_into
     from .observers import ProgressObserver
     scenario = load(args)
-    out = check_writable(Path(args.out or Path("results") / scenario.name))
+    out = check_writable(_out(args, scenario))
     every = None
     if args.checkpoint_every:
         from .durations import parse_duration
@@ -142,9 +155,13 @@ def cmd_run(args) -> int:
 def cmd_resume(args) -> int:
     from .folder import resume
     from .observers import ProgressObserver
+    from .output_lock import acquire
     out = Path(args.results)
+    if out.is_dir():  # held to the end, over the plots too, as cosim run's
+        acquire(out, "")
     progress = Progress(out.name, not args.quiet and sys.stderr.isatty())
-    result = resume(out, [ProgressObserver(progress)])
+    result = resume(out, [ProgressObserver(progress)], fmus=args.fmus,
+                    build=not args.no_build)
     _report(result.summary)
     return _plots(args, result, out)
 
@@ -235,7 +252,7 @@ def cmd_optimise(args) -> int:
     if args.q_max is not None and not (math.isfinite(args.q_max) and args.q_max > 0):
         raise ValueError(f"--q-max must be a positive number of m3/s, got {args.q_max!r}")
     check_can_optimise(scenario, prepare(scenario), args.q_max)  # before any folder is made
-    out = Path(args.out or Path("results") / f"{scenario.name}-optimal")
+    out = _out(args, scenario, "-optimal")
     made = not out.exists()
     check_writable(out)
     cache = None if args.no_cache else optimal_cache_dir()
@@ -303,7 +320,7 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"{scenario.name}: only closed-loop scenarios are swept")
     if args.samples < 1:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
-    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-sweep"))
+    out = check_writable(_out(args, scenario, "-sweep"))
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
@@ -333,7 +350,7 @@ def cmd_study(args) -> int:
     limits = [float(x) for x in args.limits.split(",")] if args.limits else DEFAULT_LIMITS
     if any(not q > 0 for q in limits):
         raise ValueError(f"--limits {args.limits!r}: every Q_max must be positive")
-    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-rate-limit"))
+    out = check_writable(_out(args, scenario, "-rate-limit"))
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     if args.reference:  # the paper-literal run may use another geometry
@@ -367,7 +384,7 @@ def cmd_robustness(args) -> int:
                          f"with a [feedforward] schedule (e.g. scenario-1-optimal)")
     if args.samples < 1 or args.own_optima < 0:
         raise ValueError("--samples must be at least 1 and --own-optima at least 0")
-    out = check_writable(Path(args.out or Path("results") / f"{scenario.name}-robustness"))
+    out = check_writable(_out(args, scenario, "-robustness"))
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     progress = Progress("robustness", not args.quiet and sys.stderr.isatty() or args.progress)
@@ -611,6 +628,7 @@ def parser() -> argparse.ArgumentParser:
     rs.add_argument("results", help="output folder of a run started with --checkpoint-every")
     rs.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rs.add_argument("--quiet", action="store_true", help="no progress output")
+    _fmu_options(rs)  # the user's own FMUs of the run's identity, never the folder's
     rs.set_defaults(func=cmd_resume)
 
     sp = sub.add_parser("ssp", help="write the closed loop of a scenario as an SSP 1.0 "

@@ -13,14 +13,21 @@ sha256>`` of the FMU folder (:func:`geometry_dir`), named by their own model
 identifier (``ReservoirPlant_<8 hex digits>``, :func:`model_identifier`). Each carries
 the file's text in its script and in ``resources/geometry.toml``, and its digest as
 every FMU does.
+
+An FMU's identity (:func:`fmu_identity`) is what a checkpointed run records, what a resume
+checks and what the spin-up cache keys on: the sources it was built from, its C layer's
+among them, not its bytes, which also name the Python that built it.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from pathlib import Path
 
-from fmi_facade.build import fmu_geometry
+import pythonfmu
+
+from fmi_facade.build import fmu_fingerprint, fmu_geometry, is_current, source_files
 from reservoir.geometry import DEFAULT_GEOMETRY
 from reservoir.regions import output_regions
 
@@ -41,17 +48,59 @@ def builders() -> dict:
             "ScenarioSignals": build_signals_fmu}
 
 
-def stale(fmu_dir: Path, names=ALL) -> list[str]:
-    """The FMUs of ``names`` that a build would (re)write: missing, or their sources
-    changed since."""
+def packages() -> dict:
+    """The source packages each FMU ships."""
     import controller_fmu.build as c
     import plant_fmu.build as p
     import signals_fmu.build as s
-    from fmi_facade.build import fingerprint, is_current
-    packages = {"ReservoirPlant": p.PACKAGES, "SuperTwistingController": c.PACKAGES,
-                "ScenarioSignals": s.PACKAGES}
+    return {"ReservoirPlant": p.PACKAGES, "SuperTwistingController": c.PACKAGES,
+            "ScenarioSignals": s.PACKAGES}
+
+
+def stale(fmu_dir: Path, names=ALL) -> list[str]:
+    """The FMUs of ``names`` that a build would (re)write: missing, or their sources
+    changed since."""
+    from fmi_facade.build import fingerprint
+    shipped = packages()
     return [n for n in names if not is_current(Path(fmu_dir) / f"{n}.fmu",
-                                               fingerprint(packages[n], extra=n))]
+                                               fingerprint(shipped[n], extra=n))]
+
+
+def sources_digest(packages: list[Path], extra: str = "") -> str:
+    """The sha256 of ``packages``' sources (the C layer's among them), pythonfmu's version
+    and ``extra``: :func:`fmi_facade.build.fingerprint` without the interpreter, which
+    only decides whether an FMU must be rebuilt where it runs, not what it computes."""
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n".encode())
+    for f in source_files(packages):
+        h.update(f"{f.parent.name}/{f.name}\n".encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _build_extra(name: str, geometry=None) -> str:
+    """The ``extra`` of the FMU's build fingerprint (fmi_facade.build.build_if_stale)."""
+    identifier = model_identifier(name, geometry)
+    if identifier == name:
+        return name
+    return f"{identifier}:{output_regions(str(geometry)).digest}"
+
+
+def source_identity(name: str, geometry=None) -> str:
+    """The identity of FMU ``name`` for ``geometry`` as the installed sources build it."""
+    return sources_digest(packages()[name], _build_extra(name, geometry))
+
+
+def fmu_identity(path: Path, name: str, geometry=None) -> str:
+    """The identity of the FMU ``name`` at ``path``: :func:`source_identity` when it was
+    built from the installed sources (it carries the fingerprint a build here would
+    write), else ``build:<its fingerprint>``, which only that very build matches. A
+    rebuild of the same sources in another environment has the same identity; the
+    FMU's bytes would not (they name the interpreter that built it)."""
+    from fmi_facade.build import fingerprint
+    extra = _build_extra(name, geometry)
+    if is_current(Path(path), fingerprint(packages()[name], extra=extra)):
+        return sources_digest(packages()[name], extra)
+    return f"build:{fmu_fingerprint(Path(path))}"
 
 
 def model_identifier(name: str, geometry=None) -> str:

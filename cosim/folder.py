@@ -6,23 +6,36 @@ Folder contents: ``results.csv`` (streamed as the run goes, every ``record_every
 point, formatted by a child process where the system can fork: :mod:`cosim.row_writer`),
 ``baseline.csv``, ``summary.json``; with checkpoints also ``run.json`` and
 ``checkpoint.bin`` (:mod:`cosim.checkpoint`) until the run completes. results.csv gets its
-name last, so a folder that has it is complete.
+name last, so a folder that has it is complete. One command writes into a folder at a
+time (:mod:`cosim.output_lock`). A run that fails removes its ``results.csv.partial``,
+unless it wrote a checkpoint, which resumes from it.
+
+A resume continues only the run the folder's files record, checked before it touches
+any of them, with FMUs of the run's identity from the caller's own FMU folder (built
+there if needed), never from the folder run.json names: a folder received from
+elsewhere brings numbers (a scenario, FMU states, rows), never code.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from . import checkpoint, closed_loop
-from .fmus import locate_fmus
+import numpy as np
+
+from . import checkpoint, closed_loop, output_lock
+from .checkpoint import RUN, CheckpointError
+from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identity, locate_fmus, source_identity
 from .observers import CsvObserver
 from .result import Result
-from .scenario import Scenario, scenario_from_json
+from .scenario import Scenario, ScenarioError, scenario_from_json
+from .scenario import _check_run_fields as check_run_fields
 from .simulation import Resume, run_closed_loop, simulate
 from .table import Table
+
+#: the summary's entries that tell a resumed run from an uninterrupted one
+RESUME_KEYS = ("resumed_at_step",)
 
 
 class OutputFolderError(ValueError):
@@ -30,13 +43,15 @@ class OutputFolderError(ValueError):
 
 
 def check_writable(out: Path, option: str = "--out") -> Path:
-    """Refuse an output folder that cannot be written, before any simulation: a real
-    write probe, since root ignores permission bits."""
+    """Refuse an output folder that cannot be written, or that another command writes,
+    before any simulation: a real write probe, since root ignores permission bits. The
+    folder's lock (:mod:`cosim.output_lock`) is then this process's until it ends."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"{option} {out}: is a file, not a folder; name a folder")
     try:
         out.mkdir(parents=True, exist_ok=True)
+        output_lock.acquire(out, option)
         fd, probe = tempfile.mkstemp(prefix=".cosim-write-probe-", dir=out)
         os.close(fd)
         os.unlink(probe)
@@ -49,21 +64,29 @@ def check_writable(out: Path, option: str = "--out") -> Path:
 def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, observers=(),
              checkpoint_every: float | None = None, cache=None) -> Result:
     out = Path(out)
+    with _locked(out, create=True):
+        return _run_into(scenario, out, fmus, build, observers, checkpoint_every, cache)
+
+
+def _run_into(scenario, out, fmus, build, observers, checkpoint_every, cache) -> Result:
     csv = CsvObserver(out / "results.csv", scenario.record_every,
                       keep_partial=bool(checkpoint_every), background=True, publish=False)
     extra = []
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
-        checkpoint.write_run(out, {"scenario": _with_its_weights(scenario).to_json(),
-                                   "fmu_dir": str(fmus),
-                                   "fmu_sha256": [_sha256(p) for p in paths],
-                                   "checkpoint_every_s": checkpoint_every})
+        run = {"scenario": _with_its_weights(scenario).to_json(),
+               "fmus": _identities(paths, scenario.geometry),
+               "production_sha256": _production_sha256(scenario),
+               "checkpoint_every_s": checkpoint_every,
+               "fmu_dir": str(fmus)}  # where the run took them; a resume never uses it
         checkpoint.remove(out)
-        extra = [checkpoint.Checkpointer(out, checkpoint_every, csv)]
-    result = simulate(scenario, fmus=fmus, build=build, observers=[csv, *extra, *observers],
-                      cache=cache)
-    result.save(out, results=False)
-    csv.publish()  # last: a folder with results.csv has its summary (even after a SIGKILL)
+        checkpoint.write_run(out, run)
+        extra = [checkpoint.Checkpointer(out, checkpoint_every, csv, checkpoint.run_id(run))]
+    with _cleaned_up(csv, out):
+        result = simulate(scenario, fmus=fmus, build=build,
+                          observers=[csv, *extra, *observers], cache=cache)
+        result.save(out, results=False)
+        csv.publish()  # last: a folder with results.csv has its summary (even after a SIGKILL)
     return result
 
 
@@ -78,43 +101,145 @@ def _with_its_weights(scenario: Scenario) -> Scenario:
     return replace(scenario, weights="given", weight_values=tuple(map(tuple, W.tolist())))
 
 
-def resume(out: Path, observers=()) -> Result:
+def resume(out: Path, observers=(), fmus: Path | None = None, build: bool = True) -> Result:
     """Continue the run recorded in ``out`` from its last checkpoint (or from its start
-    if it has none yet); the whole run's rows are then read back from the folder."""
+    if it has none yet), with the FMUs of the run's identity from ``fmus`` (default
+    :func:`cosim.fmus.default_fmu_dir`), rebuilt there when stale unless ``build`` is
+    False; the whole run's rows are then read back from the folder."""
     out = Path(out)
+    with _locked(out, create=False):
+        return _resume(out, observers, Path(fmus) if fmus else default_fmu_dir(), build)
+
+
+def _resume(out: Path, observers, fmu_dir: Path, build: bool) -> Result:
     run = checkpoint.read_run(out)
     if (out / "results.csv").exists() and not (out / "results.csv.partial").exists():
-        raise checkpoint.CheckpointError(f"{out}: the run is already complete")
-    try:
-        scenario = scenario_from_json(run["scenario"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise checkpoint.CheckpointError(f"{out / checkpoint.RUN}: no readable scenario "
-                                         f"({exc})") from None
-    fmu_dir = Path(run["fmu_dir"])
-    # the scenario's own geometry: its FMUs are in their own sub-folder (run_into's)
-    now = [_sha256(p) for p in locate_fmus(fmu_dir, build=False, geometry=scenario.geometry)]
-    if now != run["fmu_sha256"]:
-        raise checkpoint.CheckpointError(f"{out / checkpoint.RUN}: the FMUs in {fmu_dir} "
-                                         f"changed since the run started; resume with the "
-                                         f"FMUs it started with")
+        raise CheckpointError(f"{out}: the run is already complete")
+    recorded, scenario = _recorded_scenario(out, run)
+    if run["production_sha256"] != _production_sha256(scenario):
+        raise CheckpointError(f"{scenario.production}: changed since the run started "
+                              f"({out / RUN})")
     every = run["checkpoint_every_s"]
-    loaded = checkpoint.load(out)
-    if loaded is None:  # interrupted before its first checkpoint: start again
-        return run_into(scenario, out, fmu_dir, False, observers, every)
-    if not (out / "results.csv.partial").exists():
-        raise checkpoint.CheckpointError(f"{out}: results.csv.partial is missing")
-    meta, states, arrays = loaded
+    point = checkpoint.verified(out, run, scenario.n_steps, scenario.step,
+                                scenario.record_every)
+    _recorded_fmus(out, run, scenario, fmu_dir, build)
+    if point is None:  # interrupted before its first checkpoint: start again
+        return _run_into(recorded, out, fmu_dir, False, observers, every, None)
+    meta = point.meta
     csv = CsvObserver(out / "results.csv", scenario.record_every, resume_at=meta["csv_bytes"],
                       keep_partial=True, background=True, publish=False)
-    point = Resume(meta["k"], states, (meta["metrics"], arrays), meta["outputs_t0"],
-                   meta["spin_wall"], Table.from_csv(out / "baseline.csv"))
-    result = run_closed_loop(scenario, fmus=fmu_dir, build=False, resume=point,
-                             observers=[csv, checkpoint.Checkpointer(out, every, csv),
-                                        *observers])
-    result.save(out, results=False)
-    csv.publish()
-    return Result.load(out)
+    start = Resume(meta["k"], point.states, (meta["metrics"], point.arrays),
+                   meta["outputs_t0"], meta["spin_wall"], Table.from_csv(out / "baseline.csv"))
+    with _cleaned_up(csv, out):
+        result = run_closed_loop(scenario, fmus=fmu_dir, build=False, resume=start,
+                                 observers=[csv, checkpoint.Checkpointer(
+                                     out, every, csv, run["run_id"], point.rows),
+                                            *observers])
+        # the summary as the run's own: its file, not run.json (errors named that)
+        result.summary["source"] = recorded.source
+        result.summary["resumed_at_step"] = meta["k"]
+        table = _complete(csv, scenario, result)
+        result.save(out, results=False)
+        csv.publish()
+    return Result(table, result.summary, None, result.baseline)
 
 
-def _sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def _recorded_scenario(out: Path, run: dict) -> tuple[Scenario, Scenario]:
+    """run.json's scenario as recorded, and as run by the resume: checked as a scenario
+    file is, its errors naming run.json."""
+    where = out / RUN
+    try:
+        scenario = scenario_from_json(run["scenario"])
+    except KeyError as exc:
+        raise CheckpointError(f"{where}: no readable scenario (no {exc.args[0]!r})") from None
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where}: no readable scenario ({exc})") from None
+    # every value comes from run.json now, whatever file or --set it came from first
+    checked = replace(scenario, source=str(where), overridden=())
+    try:
+        if checked.kind != "closed-loop":
+            raise ScenarioError(f"{where}: kind: only closed-loop runs are checkpointed")
+        check_run_fields(checked, str(where))
+        closed_loop.prepare(checked)
+    except ScenarioError as exc:
+        message = str(exc)
+        raise CheckpointError(message if message.startswith(str(where)) else
+                              f"{where}: {message}") from None
+    except (ArithmeticError, AttributeError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where}: the scenario: {exc}") from None
+    return scenario, checked
+
+
+def _recorded_fmus(out: Path, run: dict, scenario: Scenario, fmu_dir: Path,
+                   build: bool) -> None:
+    """The run's FMUs in ``fmu_dir``, built there if the installed sources are the run's;
+    refused unless their identity is the one run.json records."""
+    recorded, geometry = run["fmus"], scenario.geometry
+    ours = recorded == {n: source_identity(n, geometry) for n in CLOSED_LOOP}
+    try:
+        paths = locate_fmus(fmu_dir, build and ours, geometry=geometry)
+    except FileNotFoundError:
+        if ours:
+            raise
+        paths = None  # the sources changed since: no FMU of the run's identity here
+    if paths is None or _identities(paths, geometry) != recorded:
+        raise CheckpointError(f"{out / RUN}: the FMUs in {fmu_dir} changed since the run "
+                              f"started; resume with the FMUs it started with")
+
+
+def _complete(csv: CsvObserver, scenario: Scenario, result: Result) -> Table:
+    """The resumed run's whole results file, read back and checked before it is named
+    results.csv: every row the run records, the columns it wrote."""
+    path = csv.partial
+    table = Table.from_csv(path)
+    n = scenario.n_steps
+    rows = n // scenario.record_every + 1 + (1 if n % scenario.record_every else 0)
+    if table.names != result.table.names or len(table) != rows or \
+            not np.array_equal(table.rows[-1], result.table.rows[-1], equal_nan=True):
+        raise CheckpointError(f"{path}: not the whole run ({len(table)} of {rows} rows); "
+                              f"not renamed to results.csv")
+    return table
+
+
+def _identities(paths, geometry) -> dict[str, str]:
+    return {n: fmu_identity(p, n, geometry) for n, p in zip(CLOSED_LOOP, paths)}
+
+
+def _production_sha256(scenario: Scenario) -> str | None:
+    return checkpoint.sha256_of(Path(scenario.production)) if scenario.production else None
+
+
+class _locked:
+    """The folder's writer lock for a run into it (re-entrant: ``cosim run`` holds it
+    already). ``create``: make the folder first (a run writes there); an empty folder
+    made here is removed again if the run fails before writing anything."""
+
+    def __init__(self, out: Path, create: bool):
+        self.out, self.create = out, create
+
+    def __enter__(self):
+        self.made = self.create and not self.out.exists()
+        if self.create:
+            self.out.mkdir(parents=True, exist_ok=True)
+        self.key = output_lock.acquire(self.out, "") if self.out.is_dir() else None
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        output_lock.release(self.key)
+        if kind is not None and self.made and not any(self.out.iterdir()):
+            self.out.rmdir()
+
+
+class _cleaned_up:
+    """On any failure of the run: its results.csv.partial removed, unless the run wrote
+    a checkpoint (a resume continues from it)."""
+
+    def __init__(self, csv: CsvObserver, out: Path):
+        self.csv, self.out = csv, out
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if kind is not None and not (self.out / checkpoint.CHECKPOINT).exists():
+            self.csv.partial.unlink(missing_ok=True)

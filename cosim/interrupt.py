@@ -6,12 +6,19 @@ our FMUs that may be the slave's own Python code, which pythonfmu is running ins
 FMI call: an exception there goes through pythonfmu's C++ exception path, which releases
 objects it still uses (seen: "Fatal py exception ... KeyboardInterrupt()", then segfaults
 in fmi2Terminate during clean-up). So the handler looks at the Python stack it
-interrupts: if any frame belongs to an FMU's code (the FMU packages, pythonfmu) or to
-:mod:`cosim.fmu_instance` (so an instance is never half created or half freed), it only
+interrupts: if it is inside an FMI call or inside the handling of an instance, it only
 notes the signal and checks again every 20 ms (``ITIMER_REAL``), until the stack has left
 those frames; then it raises :class:`Interrupted` (a ``KeyboardInterrupt``), which the
 ``with`` blocks that own the instances unwind in order. Later signals are noted and
 ignored, so the clean-up itself is never cut short.
+
+Every FMI call the toolkit makes goes through :mod:`cosim.fmu_instance`, and the code an
+FMU runs is called from there: Python links the frames of a call made back into it from
+C (pythonfmu's) to the frame that made the C call. So a frame of that module, or of
+:mod:`cosim.compat`, on the stack is what "inside" means (and, should the link ever be
+missing, a frame of code loaded from an FMU's resources folder). The FMU packages'
+frames alone are not: the master runs them too, outside any FMI call, for the W search
+(up to 9.5 s, which a Ctrl-C had to wait out), the B0 matrix or a build.
 
 Around ``os.fork`` (:func:`held`) signals are only noted in the same way.
 
@@ -31,16 +38,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
-#: a frame from a file under one of these folders is inside an FMI call (the FMU's own
-#: code, from the FMU's resources or from the installed packages) or inside our own
-#: instance bookkeeping
-_FMU_PACKAGES = {"fmi_facade", "plant_fmu", "controller_fmu", "signals_fmu", "pythonfmu"}
+#: the files whose frames are inside an FMI call (every call goes through them) or inside
+#: our own instance bookkeeping, so that an instance is never half created or half freed
 _OWN_FILES = {"fmu_instance.py", "compat.py"}
-#: files of those packages that build FMUs and never run inside an FMI call: a Ctrl-C
-#: there stops the build at once (it leaves no FMU). Deferring it had let the C compiler,
-#: which the terminal interrupts too, fail, and the build go on to write an FMU without
-#: its FMI layer.
-_BUILD_FILES = {"build.py", "builder.py"}
 RECHECK_S = 0.02
 
 
@@ -57,18 +57,32 @@ class Interrupted(KeyboardInterrupt):
 
 
 def _unsafe(frame) -> bool:
-    """Whether the stack at ``frame`` is inside an FMU's code or our instance handling."""
+    """Whether the stack at ``frame`` is inside an FMI call or our instance handling."""
     while frame is not None:
         path = frame.f_code.co_filename
         parts = Path(path).parts
-        build_time = parts[-1] in _BUILD_FILES or parts[-2:-1] == ("native",)
-        if (_FMU_PACKAGES.intersection(parts[-3:-1]) and not build_time) or (
-                len(parts) >= 2 and parts[-2] == "cosim" and parts[-1] in _OWN_FILES):
+        if len(parts) >= 2 and parts[-2] == "cosim" and parts[-1] in _OWN_FILES:
             return True
-        if path.startswith("<frozen importlib"):
-            return True  # an import, maybe of the FMU's script at fmi2Instantiate
+        if _in_fmu_resources(path):
+            return True
         frame = frame.f_back
     return False
+
+
+_RESOURCES: dict[str, bool] = {}
+
+
+def _in_fmu_resources(path: str) -> bool:
+    """Whether ``path`` is code from an extracted FMU's resources folder: it runs only
+    inside FMI calls (the master imports the installed packages)."""
+    known = _RESOURCES.get(path)
+    if known is None:
+        parts = Path(path).parts
+        known = any(part == "resources" and os.path.isfile(
+            os.path.join(*parts[:i], "modelDescription.xml"))
+            for i, part in enumerate(parts) if i)
+        _RESOURCES[path] = known
+    return known
 
 
 class Guard:

@@ -27,6 +27,12 @@ they do not rely on the controller's own sigma and demand_residual outputs.
   discrete maximum principle: extraction from a uniform field lifts a few nodes next to
   the wells by a hair (u_max = 35 MPa + 1.3 Pa after the history's first day from the
   uniform 35 MPa), which is not the physics the flag is about.
+
+Every figure is the same whatever blocks the rows come in: a checkpoint flushes the
+rows early and a resume starts a block at its k, yet a resumed run's summary equals the
+uninterrupted one bit for bit. So each row's values come from elementwise operations
+alone (a matrix product rounds differently with the number of rows it is given), and
+the sums add row after row, in order (:func:`_sum_on`), never a block's pairwise sum.
 """
 from __future__ import annotations
 
@@ -157,26 +163,29 @@ class LoopMetrics(Observer):
         if self.limits:
             self.limits.on_block(k0, block)
         a = self.acc
+        t = block[:, self.t]
+        y_R = block[:, self.y_R]
         if self.first is None:
             self.first = block[0].copy()
-        else:  # the trapezoid from the previous block's last row
-            a["y_R_integral"] += 0.5 * float(block[0, self.t] - self.last[self.t]) * float(
-                block[0, self.y_R] + self.last[self.y_R])
+            dt, y_sum = np.diff(t), y_R[1:] + y_R[:-1]
+        else:  # the trapezoid from the previous block's last row first
+            dt = np.diff(t, prepend=self.last[self.t])
+            y_sum = y_R + np.concatenate(([self.last[self.y_R]], y_R[:-1]))
         self.last = block[-1].copy()
-        t = block[:, self.t]
-        a["y_R_integral"] += float(np.sum(0.5 * np.diff(t) * (block[1:, self.y_R]
-                                                              + block[:-1, self.y_R])))
+        a["y_R_integral"] = _sum_on(a["y_R_integral"], 0.5 * dt * y_sum)
         e_u = block[:, self.y_u] - block[:, self.r_u]
         e_R = block[:, self.y_R] - block[:, self.r_R]
-        norm = np.sqrt(np.sum(e_u**2, axis=1) + (e_R * self.sigma_R_scale) ** 2)
+        norm = np.sqrt(_row_sum(e_u**2) + (e_R * self.sigma_R_scale) ** 2)
         Q, D = block[:, self.Q], block[:, self.D]
-        residual = np.linalg.norm(Q @ self.W.T - D, axis=1) if D.shape[1] else np.zeros(len(t))
+        residual = np.sqrt(_row_sum(np.column_stack(
+            [_row_sum(Q * w) - D[:, r] for r, w in enumerate(self.W)]) ** 2)) \
+            if D.shape[1] else np.zeros(len(t))
         after = t >= self.transient
         if after.any():
             a["e_u_max"] = max(a["e_u_max"], np.abs(e_u[after]).max())
-            a["e_u_sum"] += np.abs(e_u[after]).mean(axis=1).sum()
+            a["e_u_sum"] = _sum_on(a["e_u_sum"], _row_sum(np.abs(e_u[after])) / self.m_u)
             a["e_R_max"] = max(a["e_R_max"], np.abs(e_R[after]).max())
-            a["e_R_sum"] += np.abs(e_R[after]).sum()
+            a["e_R_sum"] = _sum_on(a["e_R_sum"], np.abs(e_R[after]))
             a["n_after"] += int(after.sum())
             a["norm_max"] = max(a["norm_max"], norm[after].max())
         final_year = t >= self.t_end - SECONDS_PER_YEAR
@@ -188,11 +197,12 @@ class LoopMetrics(Observer):
         a["Q_max"] = max(a["Q_max"], np.abs(Q).max())
         # Q_k and D_k act over [t_k, t_k+1]; the final point starts no interval.
         applied = t < self.t_end - 0.5 * self.step
-        a["gap"] += float(np.sum(Q[applied].sum(1) - D[applied].sum(1)) * self.step)
-        a["demand_volume"] += float(np.sum(np.abs(D[applied].sum(1))) * self.step)
-        a["demand_sum"] += float(np.sum(D[applied]) * self.step)
+        q_sum, d_sum = _row_sum(Q[applied]), _row_sum(D[applied])
+        a["gap"] = _sum_on(a["gap"], (q_sum - d_sum) * self.step)
+        a["demand_volume"] = _sum_on(a["demand_volume"], np.abs(d_sum) * self.step)
+        a["demand_sum"] = _sum_on(a["demand_sum"], d_sum * self.step)
         a["n_applied"] += int(applied.sum())
-        a["n_injecting"] += int(np.sum((Q[applied].sum(1) > 0) & (D[applied].sum(1) < 0)))
+        a["n_injecting"] += int(np.sum((q_sum > 0) & (d_sum < 0)))
 
     def get_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(the accumulators, the first and last rows) for a checkpoint."""
@@ -243,3 +253,16 @@ class LoopMetrics(Observer):
         if self.limits:
             out.update(self.limits.summary())
         return out
+
+
+def _row_sum(x: np.ndarray) -> np.ndarray:
+    """Each row's sum, its columns added left to right (the same for any number of rows)."""
+    out = np.zeros(len(x))
+    for column in x.T:
+        out = out + column
+    return out
+
+
+def _sum_on(total: float, values: np.ndarray) -> float:
+    """``total`` plus ``values``, one after the other (a cumulative sum adds in order)."""
+    return float(np.cumsum(np.concatenate(([total], values)))[-1])

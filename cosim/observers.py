@@ -26,8 +26,10 @@ from typing import Callable
 import numpy as np
 
 from . import row_writer
+from .files import open_existing, open_new
 from .forked import can_fork
 from .table import csv_header
+from .write_errors import naming
 
 CHUNK_ROWS = 2048
 
@@ -161,8 +163,10 @@ class CsvObserver(Observer):
     """``results.csv``: names, then units, then every ``every``-th row and the last.
     Written as ``results.csv.partial`` and renamed when the run completes, so a
     ``results.csv`` is never half-written; ``resume_at`` reopens a partial file cut back
-    to that many bytes (a checkpoint's). ``keep_partial`` keeps the partial file of an
-    unfinished run (a checkpointed run resumes from it)."""
+    to that many bytes (a checkpoint's, checked before: :func:`cosim.checkpoint.verified`).
+    ``keep_partial`` keeps the partial file of an unfinished run (a checkpointed run
+    resumes from it); otherwise it is removed, however the run failed. Errors name the
+    file."""
 
     def __init__(self, path: Path, every: int = 1, resume_at: int | None = None,
                  keep_partial: bool = False, background: bool = False, publish: bool = True):
@@ -177,21 +181,25 @@ class CsvObserver(Observer):
         #: (after writing what must exist whenever results.csv does, the summary)
         self.publish_at_end = publish
         self.writer = None
+        #: the length the writer reached when the run completed (what publish checks)
+        self.length: int | None = None
 
     def on_start(self, run: RunInfo) -> None:
         self.n_steps = run.n_steps
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.resume_at is None:
-            file = open(self.partial, "wb")
-            file.write(csv_header(run.columns, run.units).encode())
-        else:
-            file = open(self.partial, "rb+")
-            file.truncate(self.resume_at)
-            file.seek(self.resume_at)
+        with naming(self.partial):
+            if self.resume_at is None:
+                file = open_new(self.partial, "wb")
+                file.write(csv_header(run.columns, run.units).encode())
+            else:
+                file = open_existing(self.partial, "rb+")
+                file.truncate(self.resume_at)
+                file.seek(self.resume_at)
         self.writer = None
         if self.background:
             try:
-                self.writer = row_writer.ForkedWriter(file, len(run.columns))
+                self.writer = row_writer.ForkedWriter(file, len(run.columns),
+                                                      self.partial.name)
             except OSError:  # fork refused (a process limit): the same bytes, from here
                 pass
         if self.writer is None:
@@ -199,24 +207,43 @@ class CsvObserver(Observer):
 
     def on_block(self, k0: int, rows: np.ndarray) -> None:
         k = np.arange(k0, k0 + len(rows))
-        self.writer.write(rows[(k % self.every == 0) | (k == self.n_steps)])
+        with naming(self.partial):
+            self.writer.write(rows[(k % self.every == 0) | (k == self.n_steps)])
 
     def sync(self) -> int:
         """Flush to disk; the file's length in bytes (for a checkpoint)."""
-        return self.writer.sync()
+        with naming(self.partial):
+            return self.writer.sync()
 
     def on_end(self, completed: bool) -> None:
         if self.writer is None:
             return
         writer, self.writer = self.writer, None
-        writer.close(completed)
-        if completed and self.publish_at_end:
-            self.publish()
-        elif not completed and not self.keep_partial:
+        try:
+            with naming(self.partial):
+                synced = False
+                try:
+                    if completed:
+                        self.length = writer.sync()
+                        synced = True
+                finally:  # the child stopped and waited for, whatever failed
+                    writer.close(synced)
+            if completed and self.publish_at_end:
+                self.publish()
+        except BaseException:
+            if not self.keep_partial:
+                self.partial.unlink(missing_ok=True)
+            raise
+        if not completed and not self.keep_partial:
             self.partial.unlink(missing_ok=True)
 
     def publish(self) -> None:
-        """results.csv.partial, complete, renamed to results.csv."""
+        """results.csv.partial, complete, renamed to results.csv: only with the length
+        its writer reached when the run completed."""
+        size = self.partial.stat().st_size if self.partial.exists() else None
+        if self.length is None or size != self.length:
+            raise OSError(f"{self.partial}: {size} bytes where the run wrote "
+                          f"{self.length}; not renamed to {self.path.name}")
         os.replace(self.partial, self.path)
 
 

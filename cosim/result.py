@@ -22,6 +22,7 @@ from reservoir.units import SECONDS_PER_YEAR
 from .files import atomic_write
 from .scenario import Scenario
 from .table import Table
+from .write_errors import naming
 
 
 @dataclass
@@ -60,12 +61,16 @@ class Result:
         """Write ``results.csv`` (unless ``results`` is False, e.g. when an observer
         already streamed it), ``baseline.csv`` and ``summary.json``."""
         out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
+        with naming(out_dir):
+            out_dir.mkdir(parents=True, exist_ok=True)
         if results:
-            self.table.to_csv(out_dir / "results.csv")
+            with naming(out_dir / "results.csv"):
+                self.table.to_csv(out_dir / "results.csv")
         if self.baseline is not None:
-            self.baseline.to_csv(out_dir / "baseline.csv")
-        atomic_write(out_dir / "summary.json", json.dumps(self.summary, indent=2) + "\n")
+            with naming(out_dir / "baseline.csv"):
+                self.baseline.to_csv(out_dir / "baseline.csv")
+        with naming(out_dir / "summary.json"):
+            atomic_write(out_dir / "summary.json", json.dumps(self.summary, indent=2) + "\n")
         return out_dir
 
     @classmethod

@@ -55,10 +55,12 @@ class InlineWriter:
 class ForkedWriter:
     """The rows of ``file`` (opened by the caller, positioned where rows go) written by a
     child process. ``close(completed=False)`` stops the child without waiting for what
-    it has not written yet (the caller removes or truncates the file)."""
+    it has not written yet (the caller removes or truncates the file). ``name``: the
+    file's, for errors (a file opened from a descriptor has none of its own)."""
 
-    def __init__(self, file, n_columns: int):
-        self.name = os.path.basename(getattr(file, "name", "rows"))
+    def __init__(self, file, n_columns: int, name: str | None = None):
+        own = getattr(file, "name", None)
+        self.name = name or (os.path.basename(own) if isinstance(own, str) else "rows")
         file.flush()
         rows_r, rows_w = os.pipe()
         answers_r, answers_w = os.pipe()

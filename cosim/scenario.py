@@ -19,7 +19,8 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from reservoir.production import date_to_seconds
+from reservoir.production import DEFAULT_PRODUCTION, date_to_seconds, load_production
+from reservoir.toml_text import describe
 
 from .durations import parse_duration
 
@@ -37,6 +38,12 @@ KINDS = ("closed-loop", "open-loop", "history")
 #: the paper's R* t start in December 1991), or ``history``, the SR field spun up from
 #: 1963 with the pressure. A history scenario's clock starts in December 1991.
 SEISMICITY_STARTS = ("background", "history")
+#: the most communication steps a run (and its spin-up) may have: a run holds about
+#: 1.5 kB per step (31 years at a 1-hour step are 271 575 steps). Beyond it numpy's
+#: allocation failed with "Unable to allocate 272. GiB", naming neither step nor stop.
+MAX_STEPS = 1_000_000
+#: the longest scenario name: it names the folder results/NAME[-sweep...]
+MAX_NAME = 100
 
 
 class ScenarioError(ValueError):
@@ -167,7 +174,7 @@ class Scenario:
                                      ("ordering", ordering), ("record_every", record_every))
                    if v is not None}
         marked = dict(self.overridden)
-        for section, values in (overrides or {}).items():
+        for section, values in _checked_overrides(overrides, origin).items():
             changes[section] = {**getattr(self, section), **values}
             marked.update({f"{section}.{name}": origin for name in values})
         new = replace(self, **changes, overridden=tuple(marked.items()))
@@ -180,6 +187,36 @@ class Scenario:
         d = asdict(self)
         d["start_date"] = self.start_date.isoformat()
         return d
+
+
+def _checked_overrides(overrides, origin: str) -> dict[str, dict]:
+    """``{"plant": {NAME: number}, "controller": {...}}`` with every value a finite
+    number; an integer beyond int64 becomes a float (the FMUs take doubles, and numpy
+    refused such an int with a message naming no parameter)."""
+    if overrides is None:
+        return {}
+    if not isinstance(overrides, dict):
+        raise ScenarioError(f"{origin}: expected a mapping of parameter overrides, got "
+                            f"{type(overrides).__name__}")
+    out = {}
+    for section, values in overrides.items():
+        if section not in ("plant", "controller") or not isinstance(values, dict):
+            raise ScenarioError(f"{origin}: {section!r}: expected plant or controller "
+                                f"parameters (plant.NAME=VALUE)")
+        out[section] = {}
+        for name, value in values.items():
+            number = value
+            if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63:
+                try:
+                    number = float(value)
+                except OverflowError:
+                    number = math.inf
+            if isinstance(number, bool) or not isinstance(number, (int, float)) \
+                    or not math.isfinite(number):
+                raise ScenarioError(f"{origin} {section}.{name}={_shown(value)}: expected a "
+                                    f"finite number")
+            out[section][str(name)] = number
+    return out
 
 
 def scenario_from_json(d: dict) -> Scenario:
@@ -209,10 +246,13 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
                             f"{', '.join(builtins)})")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    except UnicodeDecodeError as exc:  # its text would quote the file's bytes
+        raise ScenarioError(f"{path}: not valid TOML (not UTF-8 text at byte "
+                            f"{exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+        raise ScenarioError(f"{path}: not valid TOML ({describe(exc)})") from None
     return _Reader(path, data).scenario()
 
 
@@ -297,8 +337,8 @@ class _Reader:
             step=self.duration(d, "step", "step", "1d"),
             record_every=self.get(d, "record_every", "record_every", int, 1),
             plant=self.parameters("plant"),
-            geometry=self.path_field("geometry"),
-            production=self.path_field("production"),
+            geometry=self.geometry(),
+            production=self.production(),
             seismicity_start=self.get(self.table("seismicity", ("start",)), "start",
                                       "seismicity.start", str, "background",
                                       SEISMICITY_STARTS),
@@ -330,6 +370,10 @@ class _Reader:
                 sweep=self.sweep(),
                 feedforward=self.feedforward(common["plant"]),
             )
+        if s.spin_up and s.start < self.production_data.start:
+            raise self.error("start", f"{s.start_date} is before the production data's first "
+                                      f"year, {self.production_data.years[0]:.0f}, where the "
+                                      f"spin-up starts")
         _check_run_fields(s, str(self.path))
         return s
 
@@ -392,6 +436,32 @@ class _Reader:
             raise self.error(key, f"no such file {value!r} (looked for {path})")
         return str(path)
 
+    def geometry(self) -> str | None:
+        """The geometry file, read and meshed (level 0) now: its errors, the mesh's
+        included, then name this field and the entry."""
+        path = self.path_field("geometry")
+        if path is not None:
+            from reservoir.geometry import load_geometry
+            from reservoir.mesh import build_mesh
+            try:
+                geometry = load_geometry(path)
+            except ValueError as exc:
+                raise self.error("geometry", str(exc)) from None
+            try:
+                build_mesh(geometry)
+            except ValueError as exc:  # the mesh's checks know no file
+                raise self.error("geometry", f"{path}: {exc}") from None
+        return path
+
+    def production(self) -> str | None:
+        """The production file, read now so that its errors name this field."""
+        path = self.path_field("production")
+        try:
+            self.production_data = load_production(path or DEFAULT_PRODUCTION)
+        except ValueError as exc:
+            raise self.error("production", str(exc)) from None
+        return path
+
     def demand_rows(self) -> tuple[DemandRow, ...]:
         rows = self.data.get("demand", [])
         if not isinstance(rows, list):
@@ -443,6 +513,8 @@ class _Reader:
             except (TypeError, ValueError):
                 raise self.error("weights.values", "expected one list of numbers per demand "
                                                    "row") from None
+            if not all(math.isfinite(x) for x in _flat(values)):
+                raise self.error("weights.values", "must be finite")
         return {"weights": method, "weight_values": values}
 
     def series(self, table: dict, where: str, scalar: bool):
@@ -511,12 +583,30 @@ def _flat(values):
 def _check_run_fields(s: Scenario, where: str) -> None:
     def fail(name, message):
         raise ScenarioError(f"{where}: {name}: {message}")
+    problem = folder_name_problem(s.name)
+    if problem:
+        fail("name", f"{problem}, got {_shown(s.name)} (it names the folder results/NAME)")
     if s.ordering not in ORDERINGS:
         fail("ordering", f"expected one of {', '.join(ORDERINGS)}, got {s.ordering!r}")
-    if not (isinstance(s.record_every, int) and s.record_every >= 1):
-        fail("record_every", f"must be a positive integer, got {s.record_every!r}")
+    if not (isinstance(s.record_every, int) and not isinstance(s.record_every, bool)
+            and 1 <= s.record_every <= MAX_STEPS):
+        fail("record_every", f"must be a positive integer (at most {MAX_STEPS}, the most "
+                             f"steps a run has), got {_shown(s.record_every)}")
+    for name in ("duration", "step", "transient", "spin_up_step"):
+        value = getattr(s, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or (name != "transient" and not value > 0):
+            fail(name, f"expected a positive number of seconds, got {_shown(value)}")
     if s.step > s.duration:
         fail("step", f"the step ({s.step:g} s) is longer than the duration ({s.duration:g} s)")
+    if s.duration / s.step > MAX_STEPS:
+        fail("duration/step", f"{s.duration:g} s at a step of {s.step:g} s are "
+                              f"{s.duration / s.step:.4g} communication steps; a run has at "
+                              f"most {MAX_STEPS} (shorten the duration or lengthen the step)")
+    spin = s.start / s.spin_up_step if s.spin_up else 0.0
+    if spin > MAX_STEPS:
+        fail("spin_up.step", f"the spin-up up to the start ({s.start_date}) at a step of "
+                             f"{s.spin_up_step:g} s is {spin:.4g} steps; at most {MAX_STEPS}")
     if s.kind != "history":
         if len(s.demand) > 2:
             fail("demand", f"at most 2 demand rows are supported, got {len(s.demand)}")
@@ -530,3 +620,24 @@ def _check_run_fields(s: Scenario, where: str) -> None:
             if spec.profile == "feedforward":
                 fail(f"references.{name}.profile", "\"feedforward\" follows the schedule's "
                      "own trajectory: it needs [feedforward] schedule")
+
+
+def folder_name_problem(name) -> str | None:
+    """Why ``name`` cannot be a folder inside results/, or None. A scenario's name chose
+    that folder as it was: "/abs/dir" or "../../.." wrote outside results/."""
+    if not isinstance(name, str) or not name.strip():
+        return "expected a non-empty string"
+    if name in (".", "..") or any(c in name for c in "/\\") or \
+            any(ord(c) < 32 or ord(c) == 127 for c in name):
+        return "must be a plain folder name: no '/', '\\' or control characters, not '.' " \
+               "or '..'"
+    if len(name) > MAX_NAME:
+        return f"must be at most {MAX_NAME} characters"
+    return None
+
+
+def _shown(value, limit: int = 60) -> str:
+    """``value`` for an error message, cut short: a 300-digit number or a long name must
+    not bury the message."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"

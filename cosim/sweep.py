@@ -9,8 +9,8 @@ the scenario's ``[sweep.ranges]`` says otherwise) and multiplies the plant's val
 
 Where it runs: ``--scheduler tcp://host:port`` uses an existing dask.distributed cluster;
 without it a LocalCluster with one single-threaded worker process per core. The FMUs
-travel with the tasks as bytes, and each worker process writes them once into its own
-folder and loads them there, so workers need no shared file system.
+travel with the tasks as bytes, and each task writes them into a folder of its own,
+loads them there and removes it, so workers need no shared file system.
 
 Nothing is lost: each finished sample, or its error, is appended to ``samples.jsonl``
 (flushed and fsynced) as it arrives. Running the same command again reads that file and
@@ -23,9 +23,9 @@ Outputs: ``metrics.csv`` (one row per sample), ``distributions.png`` and
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -40,7 +40,7 @@ import numpy as np
 from reservoir.parameters import PlantParameters
 from reservoir.regions import output_regions
 
-from .files import atomic_write, replacing
+from .files import atomic_write, open_append, open_existing, replacing
 from .observers import Observer, RunInfo
 from .scenario import Scenario, scenario_from_json
 
@@ -83,19 +83,20 @@ def delta_B(setup) -> tuple[float, float]:
 
 # ----- on a worker ---------------------------------------------------------------------------
 
-_FMU_CACHE: dict[str, Path] = {}
-
-
-def _fmu_folder(fmus: dict[str, bytes]) -> Path:
-    """This worker process's copy of the FMUs (written once per content)."""
-    key = hashlib.sha256(b"".join(fmus[n] for n in sorted(fmus))).hexdigest()
-    if key not in _FMU_CACHE:
-        folder = Path(tempfile.mkdtemp(prefix="cosim-sweep-fmus-"))
+@contextmanager
+def _fmu_folder(fmus: dict[str, bytes]):
+    """The FMUs as files for one task, in a folder removed when the task ends. A folder
+    kept for the worker process's lifetime was never removed (and a worker that the
+    cluster's close kills runs no clean-up): a sweep left one per worker, 0.85 MB each.
+    Writing them costs milliseconds; a sample takes seconds."""
+    folder = Path(tempfile.mkdtemp(prefix="cosim-sweep-fmus-"))
+    try:
         for name, blob in fmus.items():
             (folder / name).parent.mkdir(parents=True, exist_ok=True)  # per-geometry FMUs
             (folder / name).write_bytes(blob)
-        _FMU_CACHE[key] = folder
-    return _FMU_CACHE[key]
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _fmu_bundle(scenario: Scenario, fmu_dir: Path, build: bool) -> dict[str, bytes]:
@@ -215,8 +216,9 @@ def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -
         s = sample_scenario(scenario, f)
         out["delta_B_u"], out["delta_B_R"] = delta_B(closed_loop.prepare(s))
         series = _Series()
-        summary = simulate(s, fmus=_fmu_folder(fmus), build=False, observers=[series],
-                           record=False).summary
+        with _fmu_folder(fmus) as folder:
+            summary = simulate(s, fmus=folder, build=False, observers=[series],
+                               record=False).summary
         out.update({k: summary[k] for k in METRICS if k in summary})
         out["series"] = series.rows().tolist()
         out["conditions_held"] = bool(out["delta_B_u"] < 1 and out["delta_B_R"] < 1)
@@ -230,23 +232,55 @@ def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -
 # ----- on the client -------------------------------------------------------------------------
 
 def _read_done(path: Path) -> dict[int, dict]:
-    """The samples already in the file; a last line cut by an interruption is dropped."""
+    """The samples already in the file; a last line cut by an interruption is dropped.
+    A whole line that is not a sample record (an edited or foreign file) is refused,
+    naming the line: it failed later, in the table or the plots, naming nothing."""
     done = {}
     if not path.exists():
         return done
     good = 0
-    with open(path, "rb") as f:
-        for line in f:
+    with open_existing(path, "rb") as f:
+        for lineno, line in enumerate(f, start=1):
             try:
                 record = json.loads(line)
             except ValueError:
                 break
-            done[int(record["sample"])] = record
+            problem = _record_problem(record)
+            if problem:
+                raise SweepError(f"{path}: line {lineno}: not a sample record ({problem}); "
+                                 f"use another --out")
+            done[record["sample"]] = record
             good += len(line)
     if good != path.stat().st_size:
-        with open(path, "rb+") as f:
+        with open_existing(path) as f:
             f.truncate(good)
     return done
+
+
+def _record_problem(record) -> str | None:
+    """What is wrong with a line of samples.jsonl as :func:`run_sample` writes it."""
+    if not isinstance(record, dict):
+        return "not a JSON object"
+    number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
+    sample = record.get("sample")
+    if not (isinstance(sample, int) and not isinstance(sample, bool) and sample >= 0):
+        return "sample: expected a sample number"
+    factors = record.get("factors")
+    if not (isinstance(factors, dict) and all(number(v) for v in factors.values())):
+        return "factors: expected a table of numbers"
+    if "error" in record:
+        return None if isinstance(record["error"], str) else "error: expected text"
+    for key in METRICS:
+        if key in record and record[key] is not None and not number(record[key]):
+            return f"{key}: expected a number"
+    series = record.get("series")
+    if not (isinstance(series, list) and series and all(
+            isinstance(row, list) and len(row) == len(series[0]) and len(row) >= 3
+            and all(number(v) for v in row) for row in series)):
+        return "series: expected rows of numbers"
+    if not isinstance(record.get("conditions_held"), bool):
+        return "conditions_held: expected true or false"
+    return None
 
 
 def _check_header(out: Path, header: dict) -> None:
@@ -282,7 +316,7 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
             fmus_future = client.scatter([fmus], broadcast=True)[0]
             futures = [client.submit(run_sample, scenario_json, seed, i, fmus_future,
                                      key=f"sample-{seed}-{i}", pure=False) for i in missing]
-            with open(out / SAMPLES, "a", encoding="utf-8") as f:
+            with open_append(out / SAMPLES, encoding="utf-8") as f:
                 for n, future in enumerate(as_completed(futures), start=1):
                     record = future.result()
                     f.write(json.dumps(record) + "\n")
@@ -355,8 +389,9 @@ def run_case(scenario_json: dict, settings: dict, fmus: dict[str, bytes]) -> dic
     start = time.perf_counter()
     out = {"settings": settings, "worker_pid": os.getpid()}
     try:
-        summary = simulate(scenario_from_json(scenario_json), fmus=_fmu_folder(fmus),
-                           build=False, set=settings, record=False).summary
+        with _fmu_folder(fmus) as folder:
+            summary = simulate(scenario_from_json(scenario_json), fmus=folder, build=False,
+                               set=settings, record=False).summary
         out.update({k: summary[k] for k in CASE_SUMMARY if k in summary})
     except Exception as exc:  # reported, not lost
         out["error"] = f"{type(exc).__name__}: {exc}"

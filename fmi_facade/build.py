@@ -1,9 +1,11 @@
 """Build an FMU with pythonfmu, then replace its modelDescription.xml with the complete
 one generated from the variable table.
 
-The FMU carries the Python packages it needs under ``resources/`` (pythonfmu puts that
-folder first on ``sys.path``) and a ``resources/fingerprint.txt``: the sha256 of those
-sources and of the geometry, used to reuse an FMU that is up to date.
+The FMU carries the Python packages it needs, pythonfmu's run-time part among them, under
+a private package ``resources/<private>/`` (:mod:`fmi_facade.private_names`: pythonfmu
+puts ``resources/`` first on ``sys.path`` of the host's process), and a
+``resources/fingerprint.txt``: the sha256 of those sources and of the geometry, used to
+reuse an FMU that is up to date.
 """
 from __future__ import annotations
 
@@ -17,12 +19,14 @@ import warnings
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pythonfmu
 from pythonfmu import FmuBuilder
 
 from .model_description import model_description
 from .native import python_config
+from .private_names import private_name, rewrite_imports
 from .variables import SECONDS_PER_DAY, SECONDS_PER_YEAR
 
 FINGERPRINT_ENTRY = "resources/fingerprint.txt"
@@ -198,9 +202,7 @@ def _keep(name: str, code: set[str]) -> bool:
     if top == "pythonfmu":
         return rel.split("/")[-1] in PYTHONFMU_RUNTIME
     if rel.endswith(".py") and "/" in rel:
-        # whole packages, not single modules: FMUs in one process share one interpreter,
-        # so the first FMU's copy of a shared package (reservoir, fmi_facade) is the one
-        # every later FMU imports from, and it must hold all of it
+        # whole packages, not single modules, as they are installed
         return top in {c.split("/")[0] for c in code}
     if rel.endswith(".c"):
         return False
@@ -231,7 +233,11 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
                 geometry=geometry_raw.decode("utf-8")))
         raw = FmuBuilder.build_FMU(script, dest=tmp / "raw.fmu", project_files=packages)
         linux = f"binaries/linux64/{model_identifier}.so"
-        layer = _native_layer(raw, linux, model_identifier, tmp)
+        guid = ElementTree.fromstring(model_description).get("guid")
+        layer = _native_layer(raw, linux, model_identifier, tmp, guid, print_)
+        private = _Private(private_name(model_identifier, print_),
+                           {Path(p).name for p in packages} | {"pythonfmu"},
+                           f"resources/{script.name}")
         partial = out_dir / f".{model_identifier}.fmu.partial"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
@@ -245,8 +251,10 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
                     for path in layer:  # the layer as the FMU's binary, pythonfmu's beside it
                         dst.write(path, f"binaries/linux64/{path.name}")
                     continue
-                dst.writestr(item, src.read(name))
-            dst.writestr("resources/pythonfmu/__init__.py", PYTHONFMU_INIT)
+                dst.writestr(*private.entry(name, src.read(name)))
+            dst.writestr(*private.entry("resources/pythonfmu/__init__.py",
+                                        PYTHONFMU_INIT.encode()))
+            dst.writestr(*private.package())
             dst.writestr(PYTHON_CONFIG_ENTRY, python_config(sys.executable))
             dst.writestr("modelDescription.xml", model_description)
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
@@ -257,10 +265,35 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
     return target
 
 
-def _native_layer(raw: Path, linux_binary: str, identifier: str, tmp: Path):
+class _Private:
+    """The FMU's packages under its private name (:mod:`fmi_facade.private_names`):
+    ``resources/<package>/...`` becomes ``resources/<private>/<package>/...``, and the
+    absolute imports of those packages, in them and in pythonfmu's script, name it."""
+
+    def __init__(self, name: str, packages: set[str], script: str):
+        self.name, self.packages, self.script = name, packages, script
+
+    def entry(self, name: str, data: bytes) -> tuple[str, bytes]:
+        parts = name.split("/")
+        moved = parts[0] == "resources" and len(parts) > 2 and parts[1] in self.packages
+        if moved:
+            name = "/".join(["resources", self.name, *parts[1:]])
+        if (moved or name == self.script) and name.endswith(".py"):
+            data = rewrite_imports(data.decode("utf-8"), self.packages, self.name).encode()
+        return name, data
+
+    def package(self) -> tuple[str, bytes]:
+        return (f"resources/{self.name}/__init__.py",
+                b'"""This FMU\'s own copy of the packages it runs, under a name of its own so '
+                b'that\nthey neither shadow nor take the host\'s (fmi_facade.private_names)."""\n')
+
+
+def _native_layer(raw: Path, linux_binary: str, identifier: str, tmp: Path, guid: str,
+                  print_: str):
     """(our layer, pythonfmu's binary renamed), or None with a warning when the layer
     cannot be compiled here: the FMU then has pythonfmu's binary alone, which loads in
-    fmpy only and reports refusals as logged errors under fmi2OK."""
+    fmpy only and reports refusals as logged errors under fmi2OK. The layer knows the
+    FMU's GUID and fingerprint, to refuse another FMU's modelDescription or resources."""
     from .native import NativeBuildError, add_layer
     if not sys.platform.startswith("linux"):
         return None
@@ -270,7 +303,7 @@ def _native_layer(raw: Path, linux_binary: str, identifier: str, tmp: Path):
     with zipfile.ZipFile(raw) as z:
         inner.write_bytes(z.read(linux_binary))
     try:
-        return add_layer(folder, identifier), inner
+        return add_layer(folder, identifier, guid, print_), inner
     except NativeBuildError as exc:
         warnings.warn(f"{identifier}: built without its FMI layer ({exc}); it will load in "
                       f"fmpy only", stacklevel=3)
@@ -291,17 +324,14 @@ def retarget(fmu: str | Path, python: str | Path) -> Path:
         if PYTHON_CONFIG_ENTRY not in z.namelist():
             raise ValueError(f"{fmu}: not an FMU of this toolkit with a {PYTHON_CONFIG_ENTRY} "
                              f"(rebuild it with 'cosim build')")
-        with tempfile.TemporaryDirectory(prefix="retarget_") as tmp:
-            z.extractall(tmp, [n for n in z.namelist() if n.startswith("resources/pythonfmu/")])
-            check = ("import sys, importlib; sys.path.insert(0, sys.argv[1]); "
-                     "v = '%d.%d' % sys.version_info[:2]; "
-                     f"assert v == '{minor}', 'it is Python ' + v + ', the FMU needs {minor}'; "
-                     f"[importlib.import_module(m) for m in {list(MODULES)!r}]")
-            try:
-                run = subprocess.run([str(exe), "-c", check, str(Path(tmp) / "resources")],
-                                     capture_output=True, text=True, timeout=300)
-            except OSError as exc:
-                raise ValueError(f"--python {python}: cannot run it ({exc.strerror})") from None
+        check = ("import sys, importlib; v = '%d.%d' % sys.version_info[:2]; "
+                 f"assert v == '{minor}', 'it is Python ' + v + ', the FMU needs {minor}'; "
+                 f"[importlib.import_module(m) for m in {list(MODULES)!r}]")
+        try:
+            run = subprocess.run([str(exe), "-c", check], capture_output=True, text=True,
+                                 timeout=300)
+        except OSError as exc:
+            raise ValueError(f"--python {python}: cannot run it ({exc.strerror})") from None
         if run.returncode:
             last = (run.stderr.strip().splitlines() or ["it failed"])[-1]
             raise ValueError(f"--python {python}: {last}")

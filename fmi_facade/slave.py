@@ -5,14 +5,18 @@ How errors reach the host. The FMU's binary is our C layer (fmi_facade/native) i
 of pythonfmu 0.7's; the slave records the outcome of each call in a struct the layer
 shares with it (:mod:`fmi_facade.outcome`), and the layer returns that status and logs
 the reason, whatever loggingOn says:
-  * **fmi2Discard** for a step that may be retried: a non-finite input, a step that would
-    need more than the allowed sub-steps, a result that would not be finite. The state
-    is left untouched and fmi2Terminated stays false.
+  * **fmi2Discard** only for a step that another input or a shorter step can cure: a
+    non-finite input, a step that would need more than the allowed sub-steps. The state
+    is left untouched and fmi2Terminated stays false. (fmpy and fmusim retry such a step
+    for as long as it is discarded, so nothing else may be.)
   * **fmi2Error** for every other refusal: invalid parameters at
     fmi2ExitInitializationMode (the instance then enters the ``error`` state, left by
-    fmi2Reset), a call in a state where FMI 2.0 forbids it, an unknown value reference,
-    a set of an output, a non-positive step or one that does not start at the FMU's time,
-    a state blob that is not ours. The call changes nothing.
+    fmi2Reset), among them any parameter outside the [min, max] its table declares, a
+    call in a state where FMI 2.0 forbids it, an unknown value reference, a set of an
+    output, a step size that is not positive and finite, a communication point that is
+    not finite or not the FMU's time, a state blob that is not ours; and a step whose
+    result would not be finite although its inputs are finite and its parameters valid
+    (:class:`StepFailed`: no retry can cure it). The call changes nothing.
   * No Python exception ever reaches pythonfmu: its exception path (fmi2Fatal) releases
     objects it still uses, which corrupted the host's heap in our tests (a segfault in the
     garbage collector of a pytest host, seen here).
@@ -43,6 +47,12 @@ PHASES = ("instantiated", "initialization", "step", "terminated", "error")
 
 class _Refused(Exception):
     """A refused call; caught at the FMI entry point, never seen by pythonfmu."""
+
+
+class StepFailed(str):
+    """The reason :meth:`TableSlave.advance` gives for a step that no retry can cure (a
+    non-finite result from finite inputs and valid parameters): fmi2Error, where a plain
+    message is fmi2Discard."""
 
 
 def _escape(text: str) -> str:
@@ -155,7 +165,9 @@ class TableSlave(Fmi2Slave):
     @abstractmethod
     def advance(self, t: float, h: float) -> str | None:
         """Advance from ``t`` by ``h``; return None on success or a message on refusal
-        (the state must then be unchanged). Write the outputs into ``self.values``.
+        (the state must then be unchanged): a :class:`StepFailed` where no retry can
+        cure it, a plain message where another input or a shorter step can. Write the
+        outputs into ``self.values``.
         Silence numpy's floating-point warnings where they can arise (np.errstate, once:
         it costs 3 us): the result is checked for finiteness, and a warning would only
         print to the host's stderr."""
@@ -203,7 +215,9 @@ class TableSlave(Fmi2Slave):
             for vr in key[1]:
                 if not (isinstance(vr, int) and 0 <= vr < len(self._types)
                         and self._types[vr] == kind):
-                    self._fail(f"fmi2Get/Set{kind}: no {kind} variable has value reference {vr}")
+                    # fmi2ValueReference is unsigned; pythonfmu hands over a signed int
+                    self._fail(f"fmi2Get/Set{kind}: no {kind} variable has value reference "
+                               f"{vr % 2**32}")
             index = self._remember(key, np.array(key[1], dtype=np.intp))
         return index
 
@@ -244,11 +258,16 @@ class TableSlave(Fmi2Slave):
         self.initialized()
 
     def _build_or_fail(self, enter_error: bool = False):
-        try:
-            with np.errstate(all="ignore"):  # extreme parameters are refused, not warned
-                self.build()
-        except ValueError as exc:
-            self.error = f"invalid parameters: {exc}"
+        # a value outside its declared range is refused as such: the model never sees it
+        problem = self.TABLE.outside_range(self.values)
+        if problem is None:
+            try:
+                with np.errstate(all="ignore"):  # extreme parameters are refused, not warned
+                    self.build()
+            except ValueError as exc:
+                problem = str(exc)
+        if problem is not None:
+            self.error = f"invalid parameters: {problem}"
             if enter_error:
                 self.phase = "error"
             self._fail(self.error)
@@ -261,18 +280,28 @@ class TableSlave(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0):
             self._fail(f"fmi2DoStep: communication step size {step_size} must be positive "
                        f"and finite; the state is unchanged")
+        # NaN passes the comparison below, and then becomes the FMU's time
+        if not math.isfinite(current_time):
+            self._fail(f"fmi2DoStep: communication point t = {current_time} s is not "
+                       f"finite; the FMU is at t = {self.time} s; the state is unchanged")
         if abs(current_time - self.time) > self.START_TOLERANCE * max(1.0, abs(self.time)):
             self._fail(f"fmi2DoStep: step starts at t = {current_time} s but the FMU is at "
                        f"t = {self.time} s; the state is unchanged")
+        end = float(current_time) + float(step_size)
+        if not math.isfinite(end):
+            self._fail(f"fmi2DoStep: a step of {step_size} s from t = {current_time} s ends "
+                       f"at a time that is not finite; the state is unchanged")
         problem = self.advance(float(current_time), float(step_size))
         if problem:
             return self._refuse(problem)
-        self.time = float(current_time) + float(step_size)
+        self.time = end
         return True
 
     def _refuse(self, message: str) -> bool:
-        """fmi2Discard: the step may be retried (other inputs, a shorter step)."""
-        self._report(_outcome.DISCARD, message + "; the state is unchanged")
+        """fmi2Discard where the step may be retried (other inputs, a shorter step);
+        fmi2Error for a :class:`StepFailed`."""
+        status = _outcome.ERROR if isinstance(message, StepFailed) else _outcome.DISCARD
+        self._report(status, message + "; the state is unchanged")
         return False
 
     @_entry(_none)

@@ -110,6 +110,11 @@ class VariableTable:
             raise ValueError("duplicate variable names in table")
         self.rows = tuple(rows)
         self.index = {v.name: i for i, v in enumerate(rows)}
+        params = [(vr, v) for vr, v in enumerate(rows) if v.causality == "parameter"]
+        #: the parameters' references and declared bounds (-inf, inf where undeclared)
+        self._ranges = (np.array([vr for vr, _ in params], dtype=np.intp),
+                        np.array([-np.inf if v.min is None else v.min for _, v in params]),
+                        np.array([np.inf if v.max is None else v.max for _, v in params]))
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -131,6 +136,26 @@ class VariableTable:
 
     def start_values(self) -> list[float]:
         return [0.0 if v.start is None else float(v.start) for v in self.rows]
+
+    def outside_range(self, values: np.ndarray) -> str | None:
+        """The first parameter whose entry of ``values`` (one per value reference) lies
+        outside its declared [min, max], NaN included, as "NAME = VALUE UNIT is outside
+        its range [MIN, MAX] UNIT"; None when every one lies inside. One vectorised test:
+        initialization mode runs it at every fmi2Get."""
+        index, lo, hi = self._ranges
+        x = values[index]
+        inside = (x >= lo) & (x <= hi)
+        if inside.all():
+            return None
+        k = int(np.flatnonzero(~inside)[0])
+        v = self.rows[index[k]]
+        unit = f" {v.unit}" if v.type == "Real" and v.unit != "1" else ""
+        value, low, high = (_number(b, v.type) for b in (x[k], lo[k], hi[k]))
+        return f"{v.name} = {value}{unit} is outside its range [{low}, {high}]{unit}"
+
+
+def _number(x: float, type_: str) -> str:
+    return str(int(x)) if type_ != "Real" and np.isfinite(x) else repr(float(x))
 
 
 def index_of(positions) -> slice | np.ndarray:

@@ -3,7 +3,8 @@
 Inputs ``Q[i]`` are held constant over each communication step. Outputs are the model's
 state at the end of the step, so no output depends directly on an input (empty output
 dependencies). Parameters are ``fixed``: they take effect at
-fmi2ExitInitializationMode, where they are validated.
+fmi2ExitInitializationMode, where they are validated: each within the physical range
+its row declares (:data:`RANGES`), then the model's own conditions.
 """
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from fmi_facade import state_blob
-from fmi_facade.slave import TableSlave
-from fmi_facade.variables import POSITIVE, SECONDS_PER_YEAR, Var, VariableTable
+from fmi_facade.slave import StepFailed, TableSlave
+from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
 from reservoir.parameters import PRESSURE_LIMIT_MAX, PlantParameters
 
@@ -26,39 +27,74 @@ INITIAL_STATE_FILE = "initial_state.bin"
 MAX_SUBSTEPS = 1_000_000
 _P = PlantParameters()
 
+#: Each parameter's physical range, declared as min and max in the modelDescription and
+#: refused outside at fmi2ExitInitializationMode. Wide enough for every shipped study
+#: (tests/robustness/test_parameter_ranges.py), narrow enough that the model stays right
+#: at every corner (same test): with 1e308 for diffusivity, initial_pressure,
+#: background_rate or gamma1_max every step used to be non-finite, and a diffusivity
+#: beyond ~1e14 m2/s loses the mass matrix to round-off (pressures of 1e-62 Pa).
+RANGES = {
+    # from tight rock (~1 uD) to the most permeable aquifers (~10 D, stiff rock); at 1e4
+    # a sub-step of ten years keeps a closed reservoir uniform to 1e-10
+    "diffusivity": dict(min=1e-6, max=1e4),
+    # from stiff rock to gas at 1 MPa (1/p)
+    "compressibility": dict(min=1e-12, max=1e-6),
+    "thickness": dict(min=1.0, max=1e4),
+    # 1/(A sigma) with A sigma from 1 kPa to 1 GPa: 1e-3 .. 1e3 1/MPa
+    "gamma1_max": dict(min=1e-9, max=1e-3),
+    # a characteristic number of events from 0.01 to 1e8
+    "gamma2": dict(min=1e-8, max=1e2),
+    # 3e-7 .. 3e5 events/yr
+    "background_rate": dict(min=1e-14, max=1e-2),
+    # absolute pressures, as the pressure limits
+    "initial_pressure": dict(min=0.0, max=PRESSURE_LIMIT_MAX),
+    "refinement": dict(min=0, max=6),
+    # below NEGLIGIBLE_STEP / MAX_SUBSTEPS = 1e-9 s no step could move the state; ten
+    # years bound c_hy dt, with the diffusivity's bound, where the solve is exact
+    "max_step": dict(min=NEGLIGIBLE_STEP / MAX_SUBSTEPS, max=10 * SECONDS_PER_YEAR),
+    # a width from 47 m to 471 km: from one point to the whole field
+    "density_width_scale": dict(min=1e-2, max=1e2),
+    "u_lower": dict(min=0.0, max=PRESSURE_LIMIT_MAX),
+    "u_upper": dict(min=0.0, max=PRESSURE_LIMIT_MAX),
+}
+
 
 def plant_table(geometry: Geometry) -> VariableTable:
     par = dict(causality="parameter", variability="fixed")
     rows = [
-        Var("diffusivity", unit="m2/s", display_unit="km2/h", start=_P.diffusivity, min=POSITIVE,
+        Var("diffusivity", unit="m2/s", display_unit="km2/h", start=_P.diffusivity,
+            **RANGES["diffusivity"],
             description="hydraulic diffusivity c_hy (paper 4.4e-2 km2/h)", **par),
         Var("compressibility", unit="1/Pa", display_unit="1/MPa", start=_P.compressibility,
-            min=POSITIVE, description="mixture compressibility beta (paper 5.7e-4 1/MPa)", **par),
-        Var("thickness", unit="m", start=_P.thickness, min=POSITIVE,
+            **RANGES["compressibility"],
+            description="mixture compressibility beta (paper 5.7e-4 1/MPa)", **par),
+        Var("thickness", unit="m", start=_P.thickness, **RANGES["thickness"],
             description="reservoir thickness h of the depth average", **par),
-        Var("gamma1_max", unit="1/Pa", display_unit="1/MPa", start=_P.gamma1_max, min=POSITIVE,
+        Var("gamma1_max", unit="1/Pa", display_unit="1/MPa", start=_P.gamma1_max,
+            **RANGES["gamma1_max"],
             description="gamma_1^M in gamma_1(x) = gamma_1^M d(x) (paper 4.7 1/MPa)", **par),
-        Var("gamma2", unit="1", start=_P.gamma2, min=POSITIVE,
+        Var("gamma2", unit="1", start=_P.gamma2, **RANGES["gamma2"],
             description="gamma_2, inverse characteristic number of events [1/event]", **par),
         Var("background_rate", unit="1/s", display_unit="events/yr", start=_P.background_rate,
-            min=POSITIVE, description="background seismicity rate R* (paper 0.99 events/yr)",
-            **par),
+            **RANGES["background_rate"],
+            description="background seismicity rate R* (paper 0.99 events/yr)", **par),
         Var("initial_pressure", unit="Pa", display_unit="MPa", start=_P.initial_pressure,
-            description="uniform initial pressure u^0", **par),
-        Var("refinement", unit="1", type="Integer", start=_P.refinement, min=0, max=6,
+            **RANGES["initial_pressure"], description="uniform initial pressure u^0", **par),
+        Var("refinement", unit="1", type="Integer", start=_P.refinement, **RANGES["refinement"],
             description="mesh refinement level; each level splits every triangle into four",
             **par),
-        Var("max_step", unit="s", display_unit="d", start=_P.max_step, min=POSITIVE,
+        Var("max_step", unit="s", display_unit="d", start=_P.max_step, **RANGES["max_step"],
             description="largest internal time step", **par),
-        Var("density_width_scale", unit="1", start=_P.density_width_scale, min=POSITIVE,
+        Var("density_width_scale", unit="1", start=_P.density_width_scale,
+            **RANGES["density_width_scale"],
             description="multiplies the width of the event density d(x) (its spatial scale)",
             **par),
-        Var("u_lower", unit="Pa", display_unit="MPa", start=_P.u_lower, min=0.0,
-            max=PRESSURE_LIMIT_MAX, description="lower pressure limit (0 = zero absolute "
+        Var("u_lower", unit="Pa", display_unit="MPa", start=_P.u_lower, **RANGES["u_lower"],
+            description="lower pressure limit (0 = zero absolute "
             "pressure): area_below reports the field below it; no effect on the dynamics",
             **par),
-        Var("u_upper", unit="Pa", display_unit="MPa", start=_P.u_upper, min=0.0,
-            max=PRESSURE_LIMIT_MAX, description="upper pressure limit (default the virgin "
+        Var("u_upper", unit="Pa", display_unit="MPa", start=_P.u_upper, **RANGES["u_upper"],
+            description="upper pressure limit (default the virgin "
             "pressure, 35 MPa): area_above reports the field above it; no effect on the "
             "dynamics; must exceed u_lower", **par),
     ]
@@ -196,8 +232,8 @@ class ReservoirPlant(TableSlave):
         if not np.isfinite(Q).all():
             i = np.flatnonzero(~np.isfinite(Q))[0]
             return f"input Q[{i + 1}] = {Q[i]} is not finite"
-        return (f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these inputs "
-                f"gives non-finite pressures or rates")
+        return StepFailed(f"the step from t = {t / SECONDS_PER_YEAR:.6g} yr with these "
+                          f"inputs gives non-finite pressures or rates")
 
     def model_arrays(self) -> dict[str, np.ndarray]:
         s = self.model.state

@@ -29,7 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .toml_text import describe
+
 DEFAULT_GEOMETRY = Path(__file__).parent / "data" / "groningen.toml"
+#: the most nodes a level-0 mesh may have (the default file's has about 250): a tiny
+#: edge_length made the mesher run for minutes, or fail with "Maximum allowed size
+#: exceeded", naming no entry
+MAX_BASE_NODES = 200_000
 
 
 class GeometryError(ValueError):
@@ -153,9 +159,23 @@ class Geometry:
 
 
 def _require(table: dict, key: str, where: str, source: Path):
+    if not isinstance(table, dict):
+        raise GeometryError(f"{source}: {where}: expected a table, got {_kind(table)}")
     if key not in table:
         raise GeometryError(f"{source}: {where}: missing key '{key}'")
     return table[key]
+
+
+def _list(value, where: str, source: Path) -> list:
+    if not isinstance(value, list):
+        raise GeometryError(f"{source}: {where}: expected an array, got {_kind(value)}")
+    return value
+
+
+def _kind(value) -> str:
+    """What a TOML value is, in a message: its type, not its text."""
+    return {dict: "a table", list: "an array", str: "a string", bool: "a boolean",
+            int: "an integer", float: "a float"}.get(type(value), type(value).__name__)
 
 
 def _point(value, where: str, source: Path) -> np.ndarray:
@@ -168,6 +188,19 @@ def _point(value, where: str, source: Path) -> np.ndarray:
 def _is_number_list(value, n: int) -> bool:
     return (isinstance(value, list) and len(value) == n
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
+
+
+def _number(value, where: str, source: Path) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
+        raise GeometryError(f"{source}: {where}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _lattice_nodes(outline: np.ndarray, edge: float) -> float:
+    """About how many lattice nodes the level-0 mesh puts in the outline's bounding box
+    (:func:`reservoir.mesh.base_mesh`, a hexagonal lattice of spacing ``edge``)."""
+    width, height = (float(x) for x in outline.max(axis=0) - outline.min(axis=0))
+    return (width / edge + 1) * (height / (edge * 3 ** 0.5 / 2) + 1)  # inf, never a warning
 
 
 def _positive(value, where: str, source: Path) -> float:
@@ -204,11 +237,14 @@ def parse_geometry(raw: bytes, source: Path = Path("<geometry>")) -> Geometry:
     """A geometry from a file's bytes (``source`` names it in errors)."""
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise GeometryError(f"{source}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:  # its text would quote the file's bytes
+        raise GeometryError(f"{source}: not valid TOML (not UTF-8 text at byte "
+                            f"{exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise GeometryError(f"{source}: not valid TOML ({describe(exc)})") from None
 
-    outline = np.array([_point(p, f"outline vertex {i + 1}", source)
-                        for i, p in enumerate(_require(data, "outline", "top level", source))])
+    outline = np.array([_point(p, f"outline vertex {i + 1}", source) for i, p in enumerate(
+        _list(_require(data, "outline", "top level", source), "outline", source))])
     if len(outline) < 3:
         raise GeometryError(f"{source}: outline: needs at least 3 vertices")
     if polygon_area(outline) < 0:
@@ -231,12 +267,15 @@ def parse_geometry(raw: bytes, source: Path = Path("<geometry>")) -> Geometry:
         bad = [names[i] for i in np.flatnonzero(outside)]
         raise GeometryError(f"{source}: wells {bad} lie outside the outline")
 
-    regions = tuple(_region(r, f"pressure region {i + 1}", source)
-                    for i, r in enumerate(_require(data, "pressure_regions", "top level", source)))
+    regions = tuple(_region(r, f"pressure region {i + 1}", source) for i, r in enumerate(
+        _list(_require(data, "pressure_regions", "top level", source), "pressure_regions",
+              source)))
     if not regions:
         raise GeometryError(f"{source}: pressure_regions: need at least one region")
 
     sr = data.get("seismicity_region", {})
+    if not isinstance(sr, dict):
+        raise GeometryError(f"{source}: seismicity_region: expected a table, got {_kind(sr)}")
     sr_name = str(sr.get("name", "Complement"))
     sr_region = sr_density = None
     if "polygon" in sr or "center" in sr:
@@ -248,13 +287,18 @@ def parse_geometry(raw: bytes, source: Path = Path("<geometry>")) -> Geometry:
     density = Density(
         center=tuple(_point(_require(dens, "center", "density", source), "density: center", source)),
         width_km=_positive(_require(dens, "width", "density", source), "density: width", source),
-        floor=float(_require(dens, "floor", "density", source)),
+        floor=_number(_require(dens, "floor", "density", source), "density: floor", source),
     )
     if not 0.0 < density.floor <= 1.0:
         raise GeometryError(f"{source}: density: floor must be in (0, 1] so that gamma_1 > 0 "
                             f"(paper, Assumption 3), got {density.floor!r}")
     edge = _positive(_require(data.get("mesh", {}), "edge_length", "mesh", source),
                      "mesh: edge_length", source)
+    nodes = _lattice_nodes(outline, edge)
+    if nodes > MAX_BASE_NODES:
+        raise GeometryError(f"{source}: mesh: edge_length: {edge:g} km puts about {nodes:.3g} "
+                            f"nodes in the level-0 mesh of this outline; at most "
+                            f"{MAX_BASE_NODES} (a finer mesh: the plant's refinement)")
     geometry = Geometry(
         name=str(data.get("name", source.stem)), outline_km=outline, well_names=names,
         well_positions_km=positions, pressure_regions=regions, seismicity_region_name=sr_name,

@@ -71,4 +71,12 @@ class PlantParameters:
             raise ValueError(f"u_lower must be below u_upper, got u_lower = {self.u_lower!r} Pa "
                              f"and u_upper = {self.u_upper!r} Pa")
         if int(self.refinement) != self.refinement or not 0 <= self.refinement <= 6:
-            raise ValueError(f"refinement must be an integer in 0..6, got {self.refinement!r}")
+            raise ValueError(f"refinement must be an integer in 0..6, got "
+                             f"{_shown(self.refinement)}")
+
+
+def _shown(number) -> str:
+    """``number`` for a message: an integer of 300 digits (``--set plant.refinement=1e300``
+    arrives as one) as a float, so that the message stays one readable line."""
+    text = repr(number)
+    return text if len(text) <= 20 else f"{float(number):.6g}"

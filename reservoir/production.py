@@ -80,10 +80,16 @@ class ProductionHistory:
 
 def load_production(path: str | Path = DEFAULT_PRODUCTION) -> ProductionHistory:
     path = Path(path)
+    # No message quotes the file: it may be any file the user can name (production =
+    # "/etc/passwd" echoed one of its lines).
     try:
         text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProductionFileError(f"{path}: cannot read production file ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ProductionFileError(f"{path}: not a production CSV (not UTF-8 text at byte "
+                                  f"{exc.start})") from None
+    except OSError as exc:
+        raise ProductionFileError(f"{path}: cannot read production file "
+                                  f"({exc.strerror or exc})") from None
     years, values = [], []
     rows = csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))
     for lineno, row in enumerate(rows, start=1):
@@ -92,8 +98,8 @@ def load_production(path: str | Path = DEFAULT_PRODUCTION) -> ProductionHistory:
         try:
             year, value = int(row[0]), float(row[1])
         except (IndexError, ValueError):
-            raise ProductionFileError(f"{path}: data row {lineno}: expected 'year,bcm_per_year', "
-                                      f"got {','.join(row)!r}") from None
+            raise ProductionFileError(f"{path}: data row {lineno}: expected 'year,bcm_per_year' "
+                                      f"({_what_is_wrong(row)})") from None
         if not np.isfinite(value) or value < 0:
             raise ProductionFileError(f"{path}: year {year}: production must be a finite "
                                       f"non-negative number, got {value!r}")
@@ -105,6 +111,17 @@ def load_production(path: str | Path = DEFAULT_PRODUCTION) -> ProductionHistory:
     if not years:
         raise ProductionFileError(f"{path}: no data rows")
     return ProductionHistory(np.array(years, float), np.array(values))
+
+
+def _what_is_wrong(row: list[str]) -> str:
+    """What a data row lacks, in words that quote none of it."""
+    if len(row) < 2:
+        return f"the row has {len(row)} field{'' if len(row) == 1 else 's'}"
+    try:
+        int(row[0])
+    except ValueError:
+        return "its year is not an integer"
+    return "its production is not a number"
 
 
 OBSERVED_EVENTS = 712  # paper, section 4.1: Dec 1991 to Jan 2023

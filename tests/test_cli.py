@@ -12,9 +12,9 @@ SUBCOMMANDS = ["build", "run", "resume", "ssp", "sweep", "plot", "list", "refere
                "convergence"]
 
 
-def cosim(*args, cwd=None):
+def cosim(*args, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+                          text=True, cwd=cwd, timeout=600, env=env)
 
 
 def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir):
@@ -193,10 +193,13 @@ def test_an_unwritable_output_folder_is_refused_before_anything_runs(tmp_path):
 def test_sweep_writes_a_table_that_loads_as_numbers(tmp_path, fmu_dir):
     """metrics.csv reads back with the csv module and float() on every numeric cell."""
     import csv
-    out = tmp_path / "sw"
+    out, tmp = tmp_path / "sw", tmp_path / "tmp"
+    tmp.mkdir()
     r = cosim("sweep", "scenario-1", "--samples", "2", "--stop", "30d", "--workers", "1",
-              "--quiet", "--out", str(out), "--fmus", str(fmu_dir))
+              "--quiet", "--out", str(out), "--fmus", str(fmu_dir),
+              env=dict(os.environ, TMPDIR=str(tmp)))
     assert r.returncode == 0, r.stderr
+    assert not list(tmp.glob("cosim-sweep-fmus-*"))  # the worker's copy of the FMUs stayed
     assert "scenario-1: 2 samples (2 computed now" in r.stdout
     with open(out / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))

@@ -72,7 +72,7 @@ def _complete(path: Path) -> bool:
 
 @pytest.mark.parametrize("runs, terms", [
     pytest.param(30, 4, marks=pytest.mark.long, id="30-moments"),  # about 35 s on 2 cores
-    pytest.param(2, 1, id="3-moments"),
+    pytest.param(2, 1, marks=pytest.mark.long, id="3-moments"),  # 12 s
 ])
 def test_sigint_at_any_moment_exits_130_and_leaves_no_partial_file(
         runs, terms, fmu_dir, plant_fmu_path, controller_fmu_path, tmp_path):
@@ -152,3 +152,77 @@ def test_ctrl_c_while_the_fmu_layer_compiles_leaves_no_fmu(tmp_path):
     assert err.strip().splitlines()[-1] == "cosim: interrupted (SIGINT)"
     assert "Traceback" not in err and "without its FMI layer" not in err
     assert not list(out.glob("*.fmu")) and not [f for f in out.iterdir() if "partial" in f.name]
+
+
+_SLOW_SEARCH = '''
+import os, pathlib
+import controller_fmu.weights as weights
+_original = weights._optimise
+
+
+def _endless(B0, pattern, starts, seed):
+    pathlib.Path(os.environ["COSIM_TEST_SEARCHING"]).touch()
+    return _original(B0, pattern, 10**6, seed)  # minutes of SLSQP in controller_fmu frames
+
+
+weights._optimise = _endless
+'''
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_w_search_ends_the_run_at_once(tmp_path, signum):
+    """The W search runs in the master, in controller_fmu's code but in no FMI call. The
+    guard took every controller_fmu frame for one and waited the search out (up to 9.5 s
+    seen); here the search would take minutes."""
+    (tmp_path / "sitecustomize.py").write_text(_SLOW_SEARCH)
+    marker = tmp_path / "searching"
+    env = dict(os.environ, COSIM_TEST_SEARCHING=str(marker),
+               PYTHONPATH=os.pathsep.join([str(tmp_path)] + sys.path))
+    proc = subprocess.Popen(_cosim() + ["run", "--stop", "30d", "--no-cache", "--no-build",
+                                        "--fmus", str(tmp_path / "none"), "--out",
+                                        str(tmp_path / "out")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    deadline = time.monotonic() + 60
+    while not marker.exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.01)
+    time.sleep(0.3)  # well inside SLSQP
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    try:
+        _, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("the run waited for the W search to end")
+    assert time.monotonic() - sent < 5, time.monotonic() - sent
+    assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], err
+    assert err.strip().splitlines() == [f"cosim: interrupted ({signal.Signals(signum).name})"]
+
+
+def test_a_signal_inside_an_fmi_call_still_waits_for_the_call_to_return(plant_fmu_path):
+    """What the guard must keep deferring: the FMU's Python code under fmi2DoStep."""
+    from cosim.fmu_instance import FmuInstance
+    from cosim.interrupt import Interrupted, install
+    inside = []
+
+    def profile(frame, event, arg):  # sends the signal from the plant's own code
+        if event == "call" and frame.f_code.co_name == "advance" and not inside:
+            inside.append(frame)
+            os.kill(os.getpid(), signal.SIGINT)
+    with FmuInstance(plant_fmu_path, "plant") as fmu:
+        fmu.setup(0.0)
+        fmu.enter_initialization()
+        fmu.exit_initialization()
+        with pytest.raises(Interrupted), install():
+            sys.setprofile(profile)
+            try:
+                fmu.step(0.0, 86400.0)
+                returned = True
+            finally:
+                sys.setprofile(None)
+            while True:  # delivered by the 20 ms recheck, once out of the FMI call
+                time.sleep(0.005)
+        assert inside and returned
+        fmu.step(86400.0, 86400.0)  # the instance took no exception: it still steps

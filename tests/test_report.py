@@ -20,6 +20,7 @@ def test_help(command):
     assert r.returncode == 0 and "usage: cosim" in r.stdout
 
 
+@pytest.mark.long  # 16 s on 2 cores: CI runs it, -m 'not long' skips it
 def test_run_warns_when_the_wells_do_not_deliver_the_demand(tmp_path, fmu_dir):
     # scenario 1 (W != 1): from R = R* the wells inject in total while the demand extracts
     r = cosim("run", "scenario-1", "--stop", "6mo", "--quiet", "--no-plots", "--out",

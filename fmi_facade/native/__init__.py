@@ -13,6 +13,7 @@ interpreter, and so the libpython, is chosen on the target machine, which no
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -21,9 +22,11 @@ import sysconfig
 from pathlib import Path
 
 SOURCE = Path(__file__).with_name("cosim_fmi2.c")
+#: compiled with it: the check that no other user can replace the Python it runs
+SOURCES = (SOURCE, SOURCE.with_name("trusted_path.c"))
 #: what the FMU's code imports that the FMU does not ship (pythonfmu's run-time part is
-#: shipped in resources/ and found there)
-MODULES = ("numpy", "scipy", "skfem", "pythonfmu")
+#: shipped, under the FMU's private package name: fmi_facade.private_names)
+MODULES = ("numpy", "scipy", "skfem")
 CONFIG = "python.txt"
 
 
@@ -38,9 +41,16 @@ def c_compiler() -> str | None:
         shutil.which("cc", path=str(Path(sys.executable).parent))
 
 
-def add_layer(folder: Path, identifier: str, modules=MODULES) -> Path:
+def add_layer(folder: Path, identifier: str, guid: str, fingerprint: str,
+              modules=MODULES) -> Path:
     """Compile the layer as ``folder/<identifier>.so``; pythonfmu's binary must already be
-    ``folder/<identifier>_pythonfmu.so``."""
+    ``folder/<identifier>_pythonfmu.so``. ``guid`` (the modelDescription's) and
+    ``fingerprint`` (``resources/fingerprint.txt``) are compiled in: fmi2Instantiate
+    refuses another GUID and another FMU's or build's resources."""
+    if not re.fullmatch(r"\{[0-9a-f-]{36}\}", guid) or not re.fullmatch(r"[0-9a-f]{64}",
+                                                                        fingerprint):
+        raise ValueError(f"{identifier}: GUID {guid!r} or fingerprint {fingerprint!r} is "
+                         f"not of the form the FMU builder writes")
     out = Path(folder) / f"{identifier}.so"
     cc = c_compiler()
     if cc is None:
@@ -48,9 +58,9 @@ def add_layer(folder: Path, identifier: str, modules=MODULES) -> Path:
                                "binary")
     include = sysconfig.get_paths()["include"]
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
-           "-fvisibility=hidden", "-o", str(out), str(SOURCE), f"-I{include}",
+           "-fvisibility=hidden", "-pthread", "-o", str(out), *map(str, SOURCES), f"-I{include}",
            f'-DCOSIM_IDENTIFIER="{identifier}"', f'-DCOSIM_MODULES="{" ".join(modules)}"',
-           "-ldl"]
+           f'-DCOSIM_GUID="{guid}"', f'-DCOSIM_FINGERPRINT="{fingerprint}"', "-ldl"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode < 0:  # killed (a Ctrl-C reaches the compiler too): not "no compiler"
         raise RuntimeError(f"compiling {SOURCE.name}: the C compiler was stopped by "
@@ -76,6 +86,9 @@ def python_config(build_python: str | None = None, python: str | None = None,
 #   2. python: an interpreter you choose; edit the line below, or run
 #              cosim retarget FMU.fmu --python /path/to/python3
 #   3. python3, then python{minor}, in each directory of the host's PATH.
+# One that another local user could have put there is never run: the file, or a folder
+# above it, writable by every user (a folder with the sticky bit, as /tmp, is fine), or
+# owned by neither the host's user nor root.
 # Each is checked in a child process before it is started. If none qualifies,
 # fmi2Instantiate returns NULL after one log line saying what each one lacks.
 # No environment variable is needed.

@@ -15,23 +15,29 @@
  *      implies fmi2Terminated; fmi2Fatal is returned only when the instance is gone.
  *   2. Calls pythonfmu gets wrong: fmi2SetupExperiment in the wrong state, the status
  *      inquiries, a state blob that is not ours (refused at fmi2DeSerializeFMUstate),
- *      a state that cannot be serialised, null arguments.
+ *      a state that cannot be serialised, and bad arguments, which pythonfmu passes on
+ *      unchecked and crashes the host with: every null pointer and string, a
+ *      component or an FMUstate that is not a live one of ours (both are looked up in a
+ *      registry, never dereferenced first), and at fmi2Instantiate a resource location
+ *      that is not a local folder holding this FMU's resources, and a GUID other than
+ *      the one this binary is compiled with.
  *   3. Python found on the target machine, at fmi2Instantiate. In a Python host (fmpy)
  *      the running interpreter is used. Otherwise the first of, in this order,
  *        a. the interpreter that built the FMU ("build =" in resources/python.txt),
  *        b. the one a user names there ("python =", or cosim retarget),
  *        c. python3, then python3.MINOR, in each directory of the host's PATH
  *           (the default search path of the C library if PATH is unset),
- *      that is Python 3.MINOR (the version these headers are from) and imports every
- *      module of COSIM_MODULES, checked in a child process before this one links any
- *      libpython. Its libpython is then loaded RTLD_GLOBAL (hosts open FMUs with
- *      RTLD_LOCAL; numpy's extension modules look their Py* symbols up globally), the
- *      interpreter is started with that executable as its program name (so that a
- *      virtual environment's pyvenv.cfg and site-packages are found), without signal
- *      handlers (the host keeps its own), and it is never finalised: Py_Finalize with
- *      scipy loaded corrupted the heap at host exit, and another FMU may still use it.
- *      If none works, fmi2Instantiate returns NULL after one log line that says what
- *      each candidate lacks and how to fix it.
+ *      that another local user cannot replace (see replaceable()), is Python 3.MINOR
+ *      (the version these headers are from) and imports every module of COSIM_MODULES,
+ *      checked in a child process before this one links any libpython. Its libpython
+ *      is then loaded RTLD_GLOBAL (hosts open FMUs with RTLD_LOCAL; numpy's extension
+ *      modules look their Py* symbols up globally), the interpreter is started with
+ *      that executable as its program name (so that a virtual environment's pyvenv.cfg
+ *      and site-packages are found), without signal handlers (the host keeps its own),
+ *      and it is never finalised: Py_Finalize with scipy loaded corrupted the heap at
+ *      host exit, and another FMU may still use it. If none works, fmi2Instantiate
+ *      returns NULL after one log line that says what each candidate lacks and how to
+ *      fix it.
  *   4. fmi2GetReal and fmi2SetReal of the stepping loop without Python: the slave shares
  *      its array of values with this layer, which copies Reals in and out of it in the
  *      step phase (see served()).
@@ -39,8 +45,9 @@
  * The layer links no libpython itself: every Python function it calls is looked up with
  * dlsym once an interpreter is chosen, so that it loads in any host.
  *
- * Compile-time definitions: COSIM_IDENTIFIER (the model identifier) and COSIM_MODULES
- * (space-separated module names the FMU's code imports).
+ * Compile-time definitions: COSIM_IDENTIFIER (the model identifier), COSIM_GUID (the
+ * modelDescription's guid), COSIM_FINGERPRINT (the build's resources/fingerprint.txt) and
+ * COSIM_MODULES (space-separated module names the FMU's code imports).
  */
 #define _GNU_SOURCE
 #include <Python.h>
@@ -49,6 +56,7 @@
 #include <fcntl.h>
 #include <limits.h>
 #include <poll.h>
+#include <pthread.h>
 #include <signal.h>
 #include <spawn.h>
 #include <stdint.h>
@@ -60,8 +68,9 @@
 #include <time.h>
 #include <unistd.h>
 
-#if !defined(COSIM_IDENTIFIER) || !defined(COSIM_MODULES)
-#error "define COSIM_IDENTIFIER and COSIM_MODULES"
+#if !defined(COSIM_IDENTIFIER) || !defined(COSIM_MODULES) || !defined(COSIM_GUID) || \
+    !defined(COSIM_FINGERPRINT)
+#error "define COSIM_IDENTIFIER, COSIM_GUID, COSIM_FINGERPRINT and COSIM_MODULES"
 #endif
 
 extern char **environ;
@@ -113,17 +122,109 @@ struct cosim_outcome {
 #define SERVE_GET 1u
 #define SERVE_SET 2u
 
-#define MAGIC 0x636f7369u /* "cosi" */
 typedef struct {
-    uint32_t magic;
     int dead;                    /* pythonfmu returned fmi2Fatal: the instance is gone */
     fmi2Component inner;         /* pythonfmu's component */
     fmi2CallbackFunctions cb;    /* the host's callbacks, copied (pythonfmu keeps a pointer) */
     char name[256];
     double start, last_time;     /* start time; end of the last successful step */
     fmi2Status last_step;        /* status of the last fmi2DoStep */
+    fmi2FMUstate *states;        /* the live states this instance returned */
+    size_t n_states, states_size;
     struct cosim_outcome out;
 } Layer;
+
+/* ----- live instances and states ---------------------------------------------------------
+ * A host that passes a freed or foreign component or FMUstate breaks the rules, but
+ * pythonfmu would dereference it and crash the host; so each pointer is looked up here
+ * before anything reads through it. Instances are made and freed under a lock (hosts may
+ * do it from several threads); the lookup, made at every call, takes none: the slots
+ * live in chunks that are never freed, and each slot is read and written atomically. A
+ * served fmi2GetReal took 7 ns without a registry, 9 ns with this one and 20 ns or more
+ * with a mutex around the lookup (C host, 2026-12-22). */
+#define CHUNK_SLOTS 64
+struct chunk {
+    Layer *slot[CHUNK_SLOTS];
+    struct chunk *next;
+};
+static struct chunk first_chunk;
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static int register_instance(Layer *L)
+{
+    int rc = -1;
+    pthread_mutex_lock(&live_lock);
+    for (struct chunk *k = &first_chunk; k && rc; k = k->next) {
+        for (int i = 0; i < CHUNK_SLOTS && rc; i++)
+            if (!k->slot[i]) {
+                __atomic_store_n(&k->slot[i], L, __ATOMIC_RELEASE);
+                rc = 0;
+            }
+        if (rc && !k->next) {
+            struct chunk *more = calloc(1, sizeof *more);
+            if (!more)
+                break;
+            __atomic_store_n(&k->next, more, __ATOMIC_RELEASE);
+        }
+    }
+    pthread_mutex_unlock(&live_lock);
+    return rc;
+}
+
+/* The live instance `c`, taken out of the registry (at fmi2FreeInstance); NULL if none. */
+static Layer *take_instance(fmi2Component c)
+{
+    Layer *found = NULL;
+    pthread_mutex_lock(&live_lock);
+    for (struct chunk *k = &first_chunk; c && k && !found; k = k->next)
+        for (int i = 0; i < CHUNK_SLOTS && !found; i++)
+            if (k->slot[i] == (Layer *)c) {
+                found = k->slot[i];
+                __atomic_store_n(&k->slot[i], NULL, __ATOMIC_RELEASE);
+            }
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
+
+static Layer *live_instance(fmi2Component c)
+{
+    if (!c)
+        return NULL;
+    for (struct chunk *k = &first_chunk; k; k = __atomic_load_n(&k->next, __ATOMIC_ACQUIRE))
+        for (int i = 0; i < CHUNK_SLOTS; i++)
+            if (__atomic_load_n(&k->slot[i], __ATOMIC_ACQUIRE) == (Layer *)c)
+                return (Layer *)c;
+    return NULL;
+}
+
+static int state_index(const Layer *L, fmi2FMUstate state)
+{
+    for (size_t i = 0; state && i < L->n_states; i++)
+        if (L->states[i] == state)
+            return (int)i;
+    return -1;
+}
+
+static int add_state(Layer *L, fmi2FMUstate state)
+{
+    if (L->n_states == L->states_size) {
+        size_t size = L->states_size ? 2 * L->states_size : 8;
+        fmi2FMUstate *grown = realloc(L->states, size * sizeof *grown);
+        if (!grown)
+            return -1;
+        L->states = grown;
+        L->states_size = size;
+    }
+    L->states[L->n_states++] = state;
+    return 0;
+}
+
+static void drop_state(Layer *L, fmi2FMUstate state)
+{
+    int i = state_index(L, state);
+    if (i >= 0)
+        L->states[i] = L->states[--L->n_states];
+}
 
 /* ----- pythonfmu's binary --------------------------------------------------------------- */
 #define INNER(ret, name, args) static ret(*in_##name) args;
@@ -225,11 +326,19 @@ static const char PROBE[] =
     "    print('static'); raise SystemExit\n"
     "print('ok', (sysconfig.get_config_var('LIBDIR') or '') + '/' + lib)\n";
 
+int replaceable(const char *path, char *why, size_t size); /* trusted_path.c */
+
 /* Run `python -c PROBE`; fill `lib` with its libpython and return 1 if it qualifies,
- * otherwise return 0 with the reason in `why`. */
+ * otherwise return 0 with the reason in `why`, or -1 if it was not run because another
+ * user could have put it there. */
 static int probe(const char *python, const char *resources, char *lib, size_t lib_size, char *why, size_t why_size)
 {
     struct stat st;
+    char unsafe_why[PATH_MAX + 128];
+    if (replaceable(python, unsafe_why, sizeof unsafe_why)) {
+        snprintf(why, why_size, "%s was not run: %s", python, unsafe_why);
+        return -1;
+    }
     if (stat(python, &st) != 0 || !S_ISREG(st.st_mode) || access(python, X_OK) != 0) {
         snprintf(why, why_size, "%s does not exist", python);
         return 0;
@@ -280,6 +389,11 @@ static int probe(const char *python, const char *resources, char *lib, size_t li
         *nl = 0;
     if (strncmp(out, "ok ", 3) == 0) {
         snprintf(lib, lib_size, "%s", out + 3);
+        if (replaceable(lib, unsafe_why, sizeof unsafe_why)) {
+            snprintf(why, why_size, "%s: its libpython %s was not loaded: %s", python, lib,
+                     unsafe_why);
+            return -1;
+        }
         return 1;
     }
     if (strncmp(out, "version ", 8) == 0)
@@ -468,10 +582,13 @@ static int ensure_python(Layer *L, const char *resources)
             }
         }
         free(dirs);
-        int chosen = -1;
-        for (int i = 0; i < n && chosen < 0; i++)
-            if (probe(candidates[i], resources, lib, lib_size, whys[i], sizeof whys[i]))
+        int chosen = -1, refused[16] = {0};
+        for (int i = 0; i < n && chosen < 0; i++) {
+            int got = probe(candidates[i], resources, lib, lib_size, whys[i], sizeof whys[i]);
+            if (got > 0)
                 chosen = i;
+            refused[i] = got < 0;
+        }
         if (chosen < 0) {
             int used = snprintf(text, text_size, "%s: no Python " PY_TEXT " that imports "
                                 COSIM_MODULES " was found (", COSIM_IDENTIFIER);
@@ -490,6 +607,24 @@ static int ensure_python(Layer *L, const char *resources)
             emit(&L->cb, L->name, fmi2Error, text);
             free(S);
             return -1;
+        }
+        /* a candidate another user could have planted is worth a line even when a later
+         * one works: a user may not know that their FMU names such a path */
+        int used = 0;
+        for (int i = 0; i < chosen && used < (int)text_size - 1; i++)
+            if (refused[i])
+                used += snprintf(text + used, text_size - used, "%s%s: %s",
+                                 used ? "; " : "", labels[i], whys[i]);
+        if (used) {
+            size_t line_size = text_size + PATH_MAX + 128;
+            char *line = malloc(line_size);
+            if (line) {
+                snprintf(line, line_size, "%s: running %s, not the candidates another user "
+                         "could have put there (%s)", COSIM_IDENTIFIER, candidates[chosen],
+                         text);
+                emit(&L->cb, L->name, fmi2Warning, line);
+                free(line);
+            }
         }
         int started = start_python(L, candidates[chosen], lib);
         snprintf(chosen_python, sizeof chosen_python, "%s", candidates[chosen]);
@@ -588,8 +723,8 @@ static void offer_outcome(Layer *L, int offer)
 /* ----- forwarding --------------------------------------------------------------------- */
 static Layer *layer(fmi2Component c)
 {
-    Layer *L = (Layer *)c;
-    return L && L->magic == MAGIC && !L->dead ? L : NULL;
+    Layer *L = live_instance(c);
+    return L && !L->dead ? L : NULL;
 }
 
 static inline void begin(Layer *L)
@@ -621,40 +756,168 @@ static fmi2Status finish(Layer *L, fmi2Status status, const char *call)
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
-static void resources_folder(const char *uri, char *out, size_t size)
+static int hex_digit(char c)
 {
-    out[0] = 0;
-    if (uri && strncmp(uri, "file:", 5) == 0) {
-        const char *s = uri + 5;
-        if (strncmp(s, "///", 3) == 0)
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10
+         : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+/* The local folder a resource location names: a file: URI (file:///p, file://localhost/p
+ * or file:/p, %-escapes decoded) or, as pythonfmu also takes it, an absolute path.
+ * pythonfmu itself only strips "file://" and decodes %20, and crashed the host on
+ * anything else. 0, or -1 with the reason in `why`. */
+static int resources_folder(const char *uri, char *out, size_t size, char *why, size_t why_size)
+{
+    if (!uri || !uri[0]) {
+        snprintf(why, why_size, "the resource location is %s: pass the file: URI of the "
+                 "unpacked FMU's resources folder", uri ? "empty" : "null");
+        return -1;
+    }
+    const char *s = uri;
+    if (strncmp(uri, "file:", 5) == 0) {
+        s = uri + 5;
+        if (strncmp(s, "//", 2) == 0) {
             s += 2;
-        else if (strncmp(s, "//localhost/", 12) == 0)
-            s += 11;
-        size_t j = 0;
-        for (size_t i = 0; s[i] && j + 1 < size; i++) {
-            unsigned int byte;
-            if (s[i] == '%' && sscanf(s + i + 1, "%2x", &byte) == 1) {
-                out[j++] = (char)byte;
-                i += 2;
-            } else {
-                out[j++] = s[i];
+            if (strncmp(s, "localhost/", 10) == 0)
+                s += 9;
+            else if (*s != '/') {
+                snprintf(why, why_size, "the resource location '%.200s' names another host: "
+                         "only a local folder (file:///path) can be read", uri);
+                return -1;
             }
         }
-        out[j] = 0;
-        size_t len = strlen(out);
-        while (len > 1 && out[len - 1] == '/')
-            out[--len] = 0;
-        return;
+    } else if (uri[0] != '/') {
+        snprintf(why, why_size, "the resource location '%.200s' is not a file: URI of a "
+                 "local folder", uri);
+        return -1;
     }
-    Dl_info info; /* no URI: binaries/linux64/X.so -> resources */
-    if (dladdr((void *)&resources_folder, &info) && info.dli_fname) {
-        snprintf(out, size, "%s", info.dli_fname);
-        for (int up = 0; up < 3; up++) {
-            char *slash = strrchr(out, '/');
-            if (slash) *slash = 0;
+    if (*s != '/') {
+        snprintf(why, why_size, "the resource location '%.200s' is not an absolute path", uri);
+        return -1;
+    }
+    int decode = s != uri;
+    size_t j = 0;
+    for (size_t i = 0; s[i]; i++) {
+        char c = s[i];
+        if (decode && c == '%') {
+            int high = hex_digit(s[i + 1]), low = high < 0 ? -1 : hex_digit(s[i + 2]);
+            if (low < 0 || (high == 0 && low == 0)) {
+                snprintf(why, why_size, "the resource location '%.200s' has an invalid "
+                         "%%-escape", uri);
+                return -1;
+            }
+            c = (char)(16 * high + low);
+            i += 2;
         }
-        strncat(out, "/resources", size - strlen(out) - 1);
+        if (j + 1 >= size) {
+            snprintf(why, why_size, "the resource location '%.200s...' is too long", uri);
+            return -1;
+        }
+        out[j++] = c;
     }
+    out[j] = 0;
+    while (j > 1 && out[j - 1] == '/')
+        out[--j] = 0;
+    return 0;
+}
+
+/* The first line of folder/name, without its line end; 0, or -1 if it cannot be read. */
+static int first_line(const char *folder, const char *name, char *line, size_t size)
+{
+    char path[PATH_MAX + 64];
+    snprintf(path, sizeof path, "%s/%s", folder, name);
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return -1;
+    int ok = fgets(line, (int)size, f) != NULL;
+    fclose(f);
+    if (!ok)
+        return -1;
+    line[strcspn(line, "\r\n")] = 0;
+    return 0;
+}
+
+/* 0 if `folder` holds the resources this binary was built with (pythonfmu would run
+ * whatever model another FMU's resources hold), else -1 with the reason in `why`. */
+static int own_resources(const char *folder, char *why, size_t size)
+{
+    struct stat st;
+    char line[256];
+    if (stat(folder, &st) != 0) {
+        snprintf(why, size, "the resources folder %s cannot be read (%s)", folder,
+                 strerror(errno));
+        return -1;
+    }
+    if (!S_ISDIR(st.st_mode)) {
+        snprintf(why, size, "the resource location %s is not a folder", folder);
+        return -1;
+    }
+    if (first_line(folder, "slavemodule.txt", line, sizeof line) != 0) {
+        snprintf(why, size, "%s is not the resources folder of an FMU (it has no "
+                 "slavemodule.txt)", folder);
+        return -1;
+    }
+    if (strcmp(line, COSIM_IDENTIFIER) != 0) {
+        int plain = line[0] && strspn(line, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTU"
+                                            "VWXYZ0123456789_") == strlen(line);
+        snprintf(why, size, "%s holds the resources of %s, not of " COSIM_IDENTIFIER, folder,
+                 plain ? line : "another FMU");
+        return -1;
+    }
+    if (first_line(folder, "fingerprint.txt", line, sizeof line) != 0 ||
+        strcmp(line, COSIM_FINGERPRINT) != 0) {
+        snprintf(why, size, "%s holds the resources of another build of " COSIM_IDENTIFIER
+                 " (its fingerprint.txt is not this binary's): unpack the FMU again", folder);
+        return -1;
+    }
+    return 0;
+}
+
+/* The URI pythonfmu is given: it only strips "file://" and reads %20 as a space. */
+static int pythonfmu_uri(const char *folder, char *uri, size_t size, char *why, size_t why_size)
+{
+    if (strstr(folder, "%20")) {
+        snprintf(why, why_size, "the resources folder %s has '%%20' in its path, which "
+                 "pythonfmu 0.7 reads as a space: unpack the FMU elsewhere", folder);
+        return -1;
+    }
+    size_t j = (size_t)snprintf(uri, size, "file://");
+    for (size_t i = 0; folder[i] && j + 4 < size; i++) {
+        if (folder[i] == ' ') {
+            memcpy(uri + j, "%20", 3);
+            j += 3;
+        } else {
+            uri[j++] = folder[i];
+        }
+    }
+    uri[j] = 0;
+    return 0;
+}
+
+/* What fmi2Instantiate is given, checked before anything reaches pythonfmu; 0, or -1
+ * with the reason in `why`. */
+static int check_instantiate(fmi2String name, fmi2String guid, fmi2String resource_uri,
+                             char *resources, size_t resources_size, char *uri,
+                             size_t uri_size, char *why, size_t why_size)
+{
+    if (!name || !name[strspn(name, " \t\r\n")]) {
+        snprintf(why, why_size, "the instance name is %s (FMI 2.0 requires a non-empty "
+                 "instanceName)", name ? "blank" : "null");
+        return -1;
+    }
+    if (!guid) {
+        snprintf(why, why_size, "the GUID is null (this FMU's is " COSIM_GUID ")");
+        return -1;
+    }
+    if (strcmp(guid, COSIM_GUID) != 0) {
+        snprintf(why, why_size, "the GUID '%.80s' is not this FMU's, " COSIM_GUID ": the "
+                 "host read the modelDescription.xml of another FMU or another build", guid);
+        return -1;
+    }
+    if (resources_folder(resource_uri, resources, resources_size, why, why_size) != 0 ||
+        own_resources(resources, why, why_size) != 0)
+        return -1;
+    return pythonfmu_uri(resources, uri, uri_size, why, why_size);
 }
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
@@ -665,7 +928,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     Layer probe_layer = {0}, *L = &probe_layer;
     if (functions)
         L->cb = *functions;
-    snprintf(L->name, sizeof L->name, "%s", name ? name : COSIM_IDENTIFIER);
+    snprintf(L->name, sizeof L->name, "%s", name && name[0] ? name : COSIM_IDENTIFIER);
     if (type != fmi2CoSimulation) {
         say(L, fmi2Error, "%s: fmi2Instantiate: only co-simulation (fmi2CoSimulation) is "
             "provided", COSIM_IDENTIFIER);
@@ -676,8 +939,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
             "required", COSIM_IDENTIFIER);
         return NULL;
     }
-    char resources[PATH_MAX];
-    resources_folder(resource_uri, resources, sizeof resources);
+    char resources[PATH_MAX], uri[3 * PATH_MAX + 8], why[PATH_MAX + 512];
+    if (check_instantiate(name, guid, resource_uri, resources, sizeof resources, uri,
+                          sizeof uri, why, sizeof why) != 0) {
+        say(L, fmi2Error, "%s: fmi2Instantiate: %s", COSIM_IDENTIFIER, why);
+        return NULL;
+    }
     if (ensure_python(L, resources) != 0 || load_inner(L) != 0)
         return NULL;
     L = (Layer *)calloc(1, sizeof *L);
@@ -686,22 +953,25 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         return NULL;
     }
     *L = probe_layer;
-    L->magic = MAGIC;
     L->last_time = 0.0;
     begin(L);
     offer_outcome(L, 1);
-    L->inner = in_fmi2Instantiate(name, type, guid, resource_uri, &L->cb, visible, logging_on);
+    L->inner = in_fmi2Instantiate(name, type, guid, uri, &L->cb, visible, logging_on);
     offer_outcome(L, 0);
     if (L->out.message[0])
         emit(&L->cb, L->name, L->out.status ? (fmi2Status)L->out.status : fmi2Warning,
              L->out.message);
-    if (!L->inner || L->out.status >= fmi2Error) {
+    int failed = !L->inner || L->out.status >= fmi2Error;
+    if (!L->inner)
+        say(L, fmi2Error, "%s: pythonfmu could not create the instance (see the message "
+            "before)", COSIM_IDENTIFIER);
+    else if (!failed && register_instance(L) != 0) {
+        say(L, fmi2Error, "%s: out of memory", COSIM_IDENTIFIER);
+        failed = 1;
+    }
+    if (failed) {
         if (L->inner)
             in_fmi2FreeInstance(L->inner);
-        else
-            say(L, fmi2Error, "%s: pythonfmu could not create the instance (see the message "
-                "before)", COSIM_IDENTIFIER);
-        L->magic = 0;
         free(L);
         return NULL;
     }
@@ -710,11 +980,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 
 EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    Layer *L = (Layer *)c;
-    if (!L || L->magic != MAGIC)
-        return;
+    Layer *L = take_instance(c);
+    if (!L)
+        return; /* NULL, freed already, or never ours */
+    for (size_t i = 0; i < L->n_states; i++) /* FMI 2.0: freed with the instance */
+        in_fmi2FreeFMUstate(L->inner, &L->states[i]);
     in_fmi2FreeInstance(L->inner);
-    L->magic = 0;
+    free(L->states);
     free(L);
 }
 
@@ -724,6 +996,9 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
     ENTER(c);
     if (n && !categories)
         REFUSE("fmi2SetDebugLogging: %zu categories but a null array", n);
+    for (size_t i = 0; i < n; i++)
+        if (!categories[i])
+            REFUSE("fmi2SetDebugLogging: category %zu is a null string", i);
     return finish(L, in_fmi2SetDebugLogging(L->inner, on, n, categories), "fmi2SetDebugLogging");
 }
 
@@ -829,17 +1104,56 @@ FORWARD_VALUES(fmi2GetBoolean, fmi2Boolean)
 FORWARD_VALUES(fmi2GetString, fmi2String)
 FORWARD_VALUES(fmi2SetInteger, const fmi2Integer)
 FORWARD_VALUES(fmi2SetBoolean, const fmi2Boolean)
-FORWARD_VALUES(fmi2SetString, const fmi2String)
+
+EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                const fmi2String value[])
+{
+    ENTER(c);
+    if (n) { NEED(vr, "fmi2SetString"); NEED(value, "fmi2SetString"); }
+    for (size_t i = 0; i < n; i++)
+        if (!value[i])
+            REFUSE("fmi2SetString: value %zu (value reference %u) is a null string", i, vr[i]);
+    return finish(L, in_fmi2SetString(L->inner, vr, n, value), "fmi2SetString");
+}
+
+/* FMUstates are looked up before pythonfmu reads them: it takes any pointer for one of
+ * its Python objects, and a state freed already or never returned here crashed the host. */
+#define NOT_OURS "is not a live state of this instance (freed already, or not returned by " \
+                 "its fmi2GetFMUstate or fmi2DeSerializeFMUstate)"
+#define KNOWN(state, call) if (state_index(L, state) < 0) REFUSE("%s: the FMUstate " NOT_OURS, call)
+
+/* `fresh`, a state pythonfmu returned under status s, registered; NULL if it was refused */
+static fmi2FMUstate keep_state(Layer *L, fmi2Status *s, fmi2FMUstate fresh, const char *call)
+{
+    if (fresh && *s < fmi2Error && add_state(L, fresh) != 0) {
+        say(L, fmi2Error, "%s: out of memory", call);
+        *s = fmi2Error;
+    }
+    if (fresh && *s >= fmi2Error && *s != fmi2Fatal) {
+        in_fmi2FreeFMUstate(L->inner, &fresh);
+        fresh = NULL;
+    }
+    return *s >= fmi2Error ? NULL : fresh;
+}
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     ENTER(c);
     NEED(state, "fmi2GetFMUstate");
-    fmi2Status s = finish(L, in_fmi2GetFMUstate(L->inner, state), "fmi2GetFMUstate");
-    if (s >= fmi2Error && s != fmi2Fatal && *state) {
-        in_fmi2FreeFMUstate(L->inner, state);
-        *state = NULL;
+    /* FMI 2.0: a non-NULL *state is one of ours, to be replaced */
+    if (*state)
+        KNOWN(*state, "fmi2GetFMUstate");
+    fmi2FMUstate fresh = NULL;
+    fmi2Status s = finish(L, in_fmi2GetFMUstate(L->inner, &fresh), "fmi2GetFMUstate");
+    fresh = keep_state(L, &s, fresh, "fmi2GetFMUstate");
+    if (!fresh)
+        return s;
+    fmi2FMUstate old = *state;
+    if (old) {
+        in_fmi2FreeFMUstate(L->inner, &old);
+        drop_state(L, *state);
     }
+    *state = fresh;
     return s;
 }
 
@@ -847,6 +1161,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 {
     ENTER(c);
     NEED(state, "fmi2SetFMUstate");
+    KNOWN(state, "fmi2SetFMUstate");
     return finish(L, in_fmi2SetFMUstate(L->inner, state), "fmi2SetFMUstate");
 }
 
@@ -855,7 +1170,10 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
     ENTER(c);
     if (!state || !*state)
         return fmi2OK; /* nothing to free */
+    KNOWN(*state, "fmi2FreeFMUstate");
+    fmi2FMUstate gone = *state;
     fmi2Status s = in_fmi2FreeFMUstate(L->inner, state);
+    drop_state(L, gone);
     *state = NULL;
     return finish(L, s, "fmi2FreeFMUstate");
 }
@@ -865,6 +1183,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state
     ENTER(c);
     NEED(state, "fmi2SerializedFMUstateSize");
     NEED(size, "fmi2SerializedFMUstateSize");
+    KNOWN(state, "fmi2SerializedFMUstateSize");
     fmi2Status s = finish(L, in_fmi2SerializedFMUstateSize(L->inner, state, size),
                           "fmi2SerializedFMUstateSize");
     if (s < fmi2Error && *size == 0)
@@ -879,6 +1198,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
     ENTER(c);
     NEED(state, "fmi2SerializeFMUstate");
     NEED(bytes, "fmi2SerializeFMUstate");
+    KNOWN(state, "fmi2SerializeFMUstate");
     size_t needed = 0;
     fmi2Status s = in_fmi2SerializedFMUstateSize(L->inner, state, &needed);
     if (s >= fmi2Error)
@@ -928,6 +1248,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
         *state = NULL;
         REFUSE("fmi2DeSerializeFMUstate: %s", reason);
     }
+    *state = keep_state(L, &s, *state, "fmi2DeSerializeFMUstate");
     return s;
 }
 

@@ -314,13 +314,69 @@ def test_non_finite_input_is_discarded_with_state_untouched(fmu, bad, capfd):
     reference.close()
 
 
+def test_non_finite_command_from_finite_inputs_is_an_error(fmu, capfd):
+    """y_R = 1e308 is finite, sigma_R = (y_R - r_R) / (gamma10 R*0) is not, and no retry
+    changes that: fmi2Error, where fmpy and fmusim retry a discarded step forever."""
+    inst = Instance(fmu, logging=True)
+    reference = Instance(fmu, name="reference")
+    fmu_run(inst, 3)
+    fmu_run(reference, 3)
+    y_u, y_R, r_u, r_R, D = inputs(4)
+    inst.set_inputs(y_u, 1e308, r_u, r_R, D)
+    with pytest.raises(FMICallException) as err:
+        inst.f.doStep(currentCommunicationPoint=3 * H, communicationStepSize=H)
+    assert err.value.status == ERROR
+    assert "would not be finite" in capfd.readouterr().out
+    a, b = fmu_run(inst, 6, start=4), fmu_run(reference, 6, start=4)
+    for x, y in zip(a, b):
+        for key in x:
+            assert np.array_equal(x[key], y[key])
+    inst.close()
+    reference.close()
+
+
+@pytest.mark.parametrize("point", [np.nan, np.inf])
+def test_non_finite_communication_point_is_an_error(fmu, point, capfd):
+    inst = Instance(fmu, logging=True)
+    fmu_run(inst, 2)
+    with pytest.raises(FMICallException) as err:
+        inst.f.doStep(currentCommunicationPoint=point, communicationStepSize=H)
+    assert err.value.status == ERROR
+    assert "is not finite" in capfd.readouterr().out
+    with pytest.raises(FMICallException):  # the FMU's time is still 2 H, not NaN
+        inst.f.doStep(currentCommunicationPoint=7 * H, communicationStepSize=H)
+    fmu_run(inst, 4, start=3)
+    inst.close()
+
+
+def test_a_step_that_would_end_at_an_infinite_time_is_an_error(fmu, capfd):
+    """The controller takes any positive finite step; from t = 1e308 s a step of 1e308 s
+    would end at inf, which fmi2LastSuccessfulTime would then report."""
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+    path, md, unzipped, vr = fmu
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="late")
+    f.instantiate(loggingOn=True)
+    f.setupExperiment(startTime=1e308)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    with pytest.raises(FMICallException) as err:
+        f.doStep(currentCommunicationPoint=1e308, communicationStepSize=1e308)
+    assert err.value.status == ERROR
+    assert "not finite" in capfd.readouterr().out
+    assert f.getRealStatus(fmi2LastSuccessfulTime) == 1e308
+    f.doStep(currentCommunicationPoint=1e308, communicationStepSize=1e292)
+    f.freeInstance()
+
+
 @pytest.mark.parametrize("reals, message", [
     ({"beta0": 2.5 * 5.7e-10}, "beta0 < 2 beta"),
-    ({"l": 0.5}, "l must lie in [-1, 0]"),
-    ({"K2[3]": -1.0}, "K2 must be a positive diagonal"),
+    ({"l": 0.5}, "l = 0.5 is outside its range [-1.0, 0.0]"),  # declared min and max
+    ({"K2[3]": -1.0}, "K2[3] = -1.0 is outside its range [1e-12, 1000000.0]"),
     ({f"W[1,{j + 1}]": 1.0 for j in range(29)}, "B0 W̄ must have full row rank"),
     ({"gamma10": 1e-6}, "|Delta B_R| < 1"),
-    ({"gain_time_unit": 0.0}, "gain_time_unit must be positive"),
+    ({"gain_time_unit": 0.0}, "gain_time_unit = 0.0 s is outside its range [1.0, "),
+    ({"Q_max": 1e308}, "Q_max = 1e+308 m3/s is outside its range [1e-06, 1000000.0] m3/s"),
 ])
 def test_bad_parameter_is_refused_at_exit_initialization(fmu, reals, message, capfd):
     """fmi_facade contract: the refusal is fmi2Error with a log line naming the condition,

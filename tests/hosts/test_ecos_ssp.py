@@ -66,7 +66,7 @@ def with_feedforward(tmp_path: Path, days: int):
     return load_scenario(tmp_path / "feedforward.toml")
 
 
-@pytest.mark.parametrize("name", ["scenario-1", "feedforward",
+@pytest.mark.parametrize("name", ["scenario-1", pytest.param("feedforward", marks=pytest.mark.long),
                                   pytest.param("scenario-2", marks=pytest.mark.long)])
 def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_path):
     s = with_feedforward(tmp_path, 91) if name == "feedforward" else load_scenario(name)

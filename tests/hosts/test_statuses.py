@@ -148,12 +148,14 @@ def test_bad_state_blobs_are_errors_at_deserialization(script_host, fmus, fmu_na
 
 
 def test_plant_discards_a_retryable_step_and_takes_the_retry(script_host, fmus):
+    """A non-finite input and too many sub-steps are Discard; a non-finite result from
+    finite inputs (Q = 1e308) is Error (issue 23, item 4); the instance goes on after each."""
     got, stderr = run(script_host, fmus["plant"], [
         *INIT,
         ("setr:{Q_1}:nan", "OK"), (f"step:0:{DAY}", "Discard"), ("terminated", "OK"),
         ("lasttime", "OK"),
         ("setr:{Q_1}:-0.5", "OK"), (f"step:0:{DAY}", "OK"), ("terminated", "OK"),
-        ("setr:{Q_1}:1e308", "OK"), (f"step:{DAY}:{DAY}", "Discard"), ("terminated", "OK"),
+        ("setr:{Q_1}:1e308", "OK"), (f"step:{DAY}:{DAY}", "Error"), ("terminated", "OK"),
         ("setr:{Q_1}:-0.5", "OK"), (f"step:{DAY}:{DAY}", "OK"),
         (f"step:{2 * DAY}:1e13", "Discard"),   # more sub-steps than allowed
         ("terminated", "OK"),
@@ -163,7 +165,7 @@ def test_plant_discards_a_retryable_step_and_takes_the_retry(script_host, fmus):
     assert [got[i][2] for i in (5, 9, 12, 16)] == ["0"] * 4  # never "terminated"
     assert float(got[6][2]) == 0.0 and float(got[18][2]) == 3 * DAY
     discards = [line for line in stderr.splitlines() if line.startswith("[Discard]")]
-    assert len(discards) == 3 and "Q[1] = nan" in discards[0], stderr
+    assert len(discards) == 2 and "Q[1] = nan" in discards[0], stderr
     assert float(got[19][2]) == float(got[19][2])
 
 

@@ -13,15 +13,17 @@ import time
 import pytest
 
 from cosim.checkpoint import CheckpointError
-from cosim.folder import resume, run_into
+from cosim.folder import RESUME_KEYS, resume, run_into
 from cosim.observers import Observer
 
 WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s", "wall_time_s")
 
 
 def _summary(path):
+    """summary.json but what may differ between runs of one scenario: the wall times and
+    the resume's provenance."""
     s = json.loads((path / "summary.json").read_text())
-    return {k: v for k, v in s.items() if k not in WALL}
+    return {k: v for k, v in s.items() if k not in WALL + RESUME_KEYS}
 
 
 def _cosim(*args, **kw):
@@ -29,15 +31,32 @@ def _cosim(*args, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
-def test_checkpoints_do_not_change_the_results(short_scenario, fmu_dir, tmp_path):
-    plain = run_into(short_scenario, tmp_path / "plain", fmu_dir).summary
-    ck = run_into(short_scenario, tmp_path / "ck", fmu_dir, checkpoint_every=30 * 86400.0).summary
-    assert (tmp_path / "plain" / "results.csv").read_bytes() == \
-        (tmp_path / "ck" / "results.csv").read_bytes()
-    for key, value in plain.items():
-        if key not in WALL + ("source",) and isinstance(value, float):
-            assert ck[key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
-    assert not (tmp_path / "ck" / "checkpoint.bin").exists()  # removed when complete
+def cli_env(tmp_path, fmu_dir):
+    """(cwd, env) for a cosim process whose own FMU folder, by default, is ``fmu_dir``:
+    ``fmus/`` in its working folder and the per-user one both name it."""
+    cwd, cache = tmp_path / "cwd", tmp_path / "xdg"
+    (cache / "induced-seismicity-cosim").mkdir(parents=True, exist_ok=True)
+    cwd.mkdir(exist_ok=True)
+    for link in (cwd / "fmus", cache / "induced-seismicity-cosim" / "fmus"):
+        if not link.exists():
+            link.symlink_to(fmu_dir, target_is_directory=True)
+    return cwd, {**os.environ, "XDG_CACHE_HOME": str(cache)}
+
+
+def test_checkpoints_and_a_resume_do_not_change_the_results(short_scenario, fmu_dir,
+                                                             tmp_path):
+    """Bit for bit, summary.json included: the checkpoints flush the metrics' blocks
+    early and a resume starts them at its k, which changed the sums' last digits."""
+    run_into(short_scenario, tmp_path / "plain", fmu_dir)
+    run_into(short_scenario, tmp_path / "ck", fmu_dir, checkpoint_every=30 * 86400.0)
+    _interrupted_run(short_scenario, fmu_dir, tmp_path / "resumed")
+    resumed = resume(tmp_path / "resumed", fmus=fmu_dir).summary
+    for out in ("ck", "resumed"):
+        assert (tmp_path / "plain" / "results.csv").read_bytes() == \
+            (tmp_path / out / "results.csv").read_bytes()
+        assert _summary(tmp_path / out) == _summary(tmp_path / "plain"), out
+        assert not (tmp_path / out / "checkpoint.bin").exists()  # removed when complete
+    assert resumed["resumed_at_step"] == 60
 
 
 def test_the_run_record_keeps_the_weights_the_run_used(short_scenario, fmu_dir, tmp_path):
@@ -50,11 +69,13 @@ def test_the_run_record_keeps_the_weights_the_run_used(short_scenario, fmu_dir, 
     assert [list(row) for row in recorded["weight_values"]] == summary["weights"]
 
 
-@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.long)])
+@pytest.mark.long  # 19 s a seed; test_checkpoints_and_a_resume_do_not_change_the_results is quick
+@pytest.mark.parametrize("seed", [1, 2])
 def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, seed):
     # --no-cache: a cached spin-up would let the run end before the kill lands
     args = ["run", "scenario-1", "--stop", "12y", "--checkpoint-every", "2y", "--no-plots",
             "--quiet", "--no-cache", "--fmus", str(fmu_dir)]
+    cwd, env = cli_env(tmp_path, fmu_dir)  # a resume's own FMUs: fmu_dir
     reference = _cosim(*args, "--out", str(tmp_path / "ref"))
     assert reference.wait(timeout=600) == 0, reference.stderr.read()
     out = tmp_path / "killed"
@@ -62,7 +83,7 @@ def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, 
     kills = []
     for attempt in range(2):  # kill the run, then kill its resume as well
         proc = _cosim(*(args if attempt == 0 else ["resume", str(out), "--no-plots", "--quiet"]),
-                      *(["--out", str(out)] if attempt == 0 else []))
+                      *(["--out", str(out)] if attempt == 0 else []), cwd=cwd, env=env)
         deadline = time.monotonic() + 60
         while not (out / "run.json").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -79,7 +100,7 @@ def test_sigkill_at_a_random_moment_then_resume_is_identical(fmu_dir, tmp_path, 
             assert (out / "summary.json").exists() and (out / "baseline.csv").exists()
             break
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "resume", str(out), "--no-plots",
-                        "--quiet"], capture_output=True, text=True, timeout=600)
+                        "--quiet"], capture_output=True, text=True, timeout=600, cwd=cwd, env=env)
     if "already complete" in r.stderr:  # the last kill came after the end
         assert kills[-1][2]
     else:
@@ -112,13 +133,23 @@ def test_corrupted_checkpoint_is_refused_naming_the_file(short_scenario, fmu_dir
 
 
 def test_resume_refuses_fmus_that_changed(short_scenario, fmu_dir, tmp_path):
+    """FMUs that are not of the run's identity (here: their fingerprint says other
+    sources) in the folder a resume is given, which it may not rebuild."""
+    import shutil
+    import zipfile
     out = tmp_path / "run"
     _interrupted_run(short_scenario, fmu_dir, out)
-    run = json.loads((out / "run.json").read_text())
-    run["fmu_sha256"][0] = "0" * 64
-    (out / "run.json").write_text(json.dumps(run))
+    other = tmp_path / "other-fmus"
+    other.mkdir()
+    shutil.copy(fmu_dir / "SuperTwistingController.fmu", other)
+    with zipfile.ZipFile(fmu_dir / "ReservoirPlant.fmu") as src, \
+            zipfile.ZipFile(other / "ReservoirPlant.fmu", "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            dst.writestr(item, b"0" * 64 + b"\n" if item.filename.endswith("fingerprint.txt")
+                         else data)
     with pytest.raises(CheckpointError, match="FMUs .* changed since the run started"):
-        resume(out)
+        resume(out, fmus=other, build=False)
 
 
 def test_resume_of_nothing_is_one_clear_error(tmp_path):
@@ -128,6 +159,7 @@ def test_resume_of_nothing_is_one_clear_error(tmp_path):
     assert r.stderr.count("\n") == 1
 
 
+@pytest.mark.long  # 10 s on 2 cores: CI runs it, -m 'not long' skips it
 def test_a_feedforward_run_resumed_from_its_checkpoint_is_identical(fmu_dir, tmp_path):
     """The controller's state holds the held Q_ff sample; a wrong plant (beta 25 % low)
     makes sigma and nu non-trivial."""
@@ -137,13 +169,6 @@ def test_a_feedforward_run_resumed_from_its_checkpoint_is_identical(fmu_dir, tmp
     run_into(s, tmp_path / "ref", fmu_dir)
     out = tmp_path / "resumed"
     _interrupted_run(s, fmu_dir, out)
-    resume(out)
+    resume(out, fmus=fmu_dir)
     assert (out / "results.csv").read_bytes() == (tmp_path / "ref" / "results.csv").read_bytes()
-    # the means after the transient are summed over the observers' blocks, which a resume
-    # cuts elsewhere: equal to the last bits, not bitwise
-    ref, got = _summary(tmp_path / "ref"), _summary(out)
-    for key, value in ref.items():
-        if isinstance(value, float):
-            assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
-        elif key != "source":
-            assert got[key] == value, key
+    assert _summary(out) == _summary(tmp_path / "ref")

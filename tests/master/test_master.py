@@ -136,8 +136,8 @@ def test_state_observer_sees_every_row_before_its_state_call():
 
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_a_failing_step_stops_the_run_and_leaves_no_results(short_scenario, fmu_dir, tmp_path):
-    """A demand of 1e306 m3/s makes the plant's step non-finite: the plant discards it,
-    the master raises with the FMU's reason, and no results file is left behind."""
+    """A demand of 1e306 m3/s makes the plant's step non-finite: the plant refuses it
+    (fmi2Error), the master raises with the FMU's reason, and no results file is left."""
     from cosim.scenario import DemandRow
     s = replace(short_scenario, demand=(DemandRow("constant", value=1e306),),
                 pressure=replace(short_scenario.pressure, target="initial-mean"))

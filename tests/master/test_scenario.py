@@ -77,3 +77,41 @@ def test_command_line_overrides_are_checked():
         s.with_options(step=2 * 86400.0, duration=86400.0)
     with pytest.raises(ScenarioError, match="command line: ordering"):
         s.with_options(ordering="sideways")
+
+
+@pytest.mark.parametrize("options, message", [
+    # the Python API and run.json reach with_options with any value: each failed later
+    # with a message naming neither the field nor where it came from
+    (dict(step=float("nan")), "command line: step: expected a positive number of seconds"),
+    (dict(duration="5y"), "command line: duration: expected a positive number of seconds"),
+    (dict(duration=1e300), "command line: duration/step: "),
+    (dict(step=1.0), "command line: duration/step: "),
+    (dict(record_every=10**20), "command line: record_every: must be a positive integer"),
+    (dict(overrides=[("plant", 1)]), "set=: expected a mapping of parameter overrides"),
+    (dict(overrides={"plant": [1]}), "set=: 'plant': expected plant or controller"),
+    (dict(overrides={"controller": {"l": "x"}}), "set= controller.l='x': expected a finite"),
+    (dict(overrides={"controller": {"Q_max": 10**23}}), None),
+])
+def test_overrides_of_any_type_are_one_error_naming_the_field(options, message):
+    s = load_scenario("scenario-1")
+    if message is None:  # an integer beyond int64 is taken as the float it is
+        assert s.with_options(**options, origin="set=").controller["Q_max"] == 1e23
+        return
+    with pytest.raises(ScenarioError) as err:
+        s.with_options(**options, origin="set=")
+    assert message in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize("text, field", [
+    (GOOD.replace("start = 1991-12-01", "start = 1900-01-01"),
+     "start: 1900-01-01 is before the production data's first year, 1963"),
+    (GOOD.replace("start = 1991-12-01", "start = 9999-01-01"), "spin_up.step: the spin-up"),
+    (GOOD + "[weights]\nmethod = 'given'\nvalues = [[nan]]\n", "weights.values: must be finite"),
+    (GOOD.replace("# top-level", 'step = "1s"'), "duration/step: "),
+])
+def test_inputs_that_failed_inside_the_run_are_refused_by_field(tmp_path, text, field):
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{path}: ") and field in str(err.value), str(err.value)

@@ -249,8 +249,10 @@ def test_linearised_bound_is_below_every_daily_schedule_in_the_box(p_year, box_c
     ev = evaluate(p, Q_hat)
     bound = linearised(p, ev.events, Q_hat, ev.grad, q_max)
     lp, vertex = linear_minimum(p, ev.grad, q_max)
-    assert bound.value == pytest.approx(ev.events + lp - float((ev.grad * Q_hat).sum()),
-                                        rel=1e-9)
+    linear = float((ev.grad * Q_hat).sum())
+    # HiGHS's optimum to its tolerance, in a difference of terms larger than the bound
+    scale = abs(ev.events) + abs(lp) + abs(linear)
+    assert bound.value == pytest.approx(ev.events + lp - linear, rel=0, abs=1e-9 * scale)
     assert bound.value <= ev.events
     assert bound.value <= min(tried)
     assert bound.value <= events(p, vertex)  # the linear programme's own minimiser

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fmpy.fmi2 import fmi2LastSuccessfulTime
 from fmpy.validation import validate_fmu
 
 from cosim.fmu_instance import FmuCallError, FmuInstance
@@ -180,6 +181,41 @@ def test_step_from_wrong_time_is_discarded(plant_fmu_path):
             fmu.step(5 * DAY, DAY)
 
 
+@pytest.mark.parametrize("point", [np.nan, np.inf, -np.inf])
+def test_non_finite_communication_point_is_an_error_and_changes_nothing(plant_fmu_path,
+                                                                        point):
+    """A NaN point was once taken: the FMU's time became NaN, and with it the check that
+    a step starts at the FMU's time."""
+    with started(plant_fmu_path, "point") as fmu:
+        run(fmu, [DAY], [np.full(N_WELLS, -1.0)])
+        before = fmu.group(OUTPUTS).get().copy()
+        with pytest.raises(FmuCallError, match="is not finite") as err:
+            fmu.step(point, DAY)
+        assert err.value.status == "Error"
+        assert fmu.fmu.getRealStatus(fmi2LastSuccessfulTime) == DAY
+        assert np.array_equal(fmu.group(OUTPUTS).get(), before)
+        with pytest.raises(FmuCallError, match="FMU is at t = 86400"):
+            fmu.step(5 * DAY, DAY)
+        run(fmu, [DAY], [np.full(N_WELLS, -1.0)], t0=DAY)
+
+
+def test_non_finite_result_from_finite_inputs_is_an_error(plant_fmu_path):
+    """Q = 1e308 m3/s is finite, the pressures it gives are not, and no retry or shorter
+    step changes that: fmi2Error (fmpy and fmusim retry a discarded step forever), with
+    the state kept."""
+    steps, fluxes = flux_series(4, seed=3)
+    with started(plant_fmu_path, "ref") as ref:
+        want = run(ref, steps, fluxes)
+    with started(plant_fmu_path, "huge") as fmu:
+        huge = fluxes[0].copy()
+        huge[3] = 1e308
+        for _ in range(2):
+            with pytest.raises(FmuCallError, match="non-finite pressures") as err:
+                run(fmu, [steps[0]], [huge])
+            assert err.value.status == "Error"
+        assert np.array_equal(run(fmu, steps, fluxes), want)
+
+
 @pytest.mark.parametrize("name,value", [("compressibility", -1.0), ("diffusivity", 0.0),
                                         ("max_step", np.nan), ("refinement", 9)])
 def test_invalid_parameter_fails_initialisation_naming_it(plant_fmu_path, name, value):
@@ -232,8 +268,9 @@ for k in range(n):
     f.doStep(currentCommunicationPoint=k * 86400.0, communicationStepSize=86400.0)
 y = f.getReal([v.valueReference for v in md.modelVariables if v.causality == "output"])
 f.terminate(); f.freeInstance()
-import plant_fmu
-print(json.dumps({"y": y, "from_fmu": plant_fmu.__file__.startswith(str(unzip))}))
+# the FMU's code, under its private package name (fmi_facade.private_names)
+mine = [m for m in sys.modules.values() if m.__name__.endswith(".plant_fmu.fmu")]
+print(json.dumps({"y": y, "from_fmu": len(mine) == 1 and mine[0].__file__.startswith(str(unzip))}))
 """
 
 

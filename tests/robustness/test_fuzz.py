@@ -19,12 +19,15 @@ half of the contract:
   non-finite parameter or one below the declared min or above the declared max of the
   modelDescription (logged "invalid parameters: <name> ..." at
   fmi2ExitInitializationMode, which FmuInstance turns into FmuCallError), a step size
-  that is not positive and finite, and a plant step that needs more than MAX_SUBSTEPS
-  sub-steps.
+  that is not positive and finite, a communication point that is not finite or not the
+  FMU's time (fmi2Error), and a plant step that needs more than MAX_SUBSTEPS sub-steps
+  (fmi2Discard: a shorter step is taken).
 
-Finite but absurd values inside the declared ranges (diffusivity = 1e300, y_u = 1e30)
-are not refused by the FMUs today: they must then step with finite outputs, or be
-discarded because the result would not be finite, with the state kept.
+Every parameter has a declared range (tests/robustness/test_parameter_ranges.py), so a
+parameter the FMU accepts steps a day of the default inputs with finite outputs. Finite
+but absurd inputs (y_u = 1e30, Q = 1e308) must step with finite outputs, or be refused
+with fmi2Error because the result would not be finite (no retry can cure that: fmpy and
+fmusim retry a Discard forever), with the state kept.
 """
 from __future__ import annotations
 
@@ -32,7 +35,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from fmpy.fmi2 import fmi2LastSuccessfulTime
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim.fmu_instance import FmuCallError, FmuInstance
@@ -106,10 +110,11 @@ def test_any_inputs_are_stepped_or_refused_with_the_state_kept(running, data):
     try:
         inst.step(t, 86400.0)
     except FmuCallError as exc:
-        assert exc.status == "Discard" and "the state is unchanged" in str(exc)
-        if bad:  # the first non-finite input, by name and value
-            assert f"input {bad[0]} = " in str(exc), exc
-        else:
+        assert "the state is unchanged" in str(exc)
+        if bad:  # the first non-finite input, by name and value: another input cures it
+            assert exc.status == "Discard" and f"input {bad[0]} = " in str(exc), exc
+        else:  # finite inputs, valid parameters: no retry cures it
+            assert exc.status == "Error", exc
             assert "would not be finite" in str(exc) or "non-finite" in str(exc), exc
         assert np.array_equal(outputs.get(), before, equal_nan=True)
         assert inst.get_state_bytes() == state
@@ -178,7 +183,7 @@ def test_any_step_size_is_taken_or_refused(running, step):
     """Not positive and finite: refused, saying so. The plant cuts H into sub-steps of at
     most max_step and refuses a step that needs more than MAX_SUBSTEPS of them (it could
     hang the host); every shorter positive step is taken. The controller takes every
-    positive finite step unless its result would not be finite."""
+    positive finite step unless its result would not be finite (fmi2Error)."""
     inst = running
     inst.set_state_bytes(inst.clean)  # the input fuzzing may have left extreme states
     inst.clock[0] = t = 0.0
@@ -196,7 +201,7 @@ def test_any_step_size_is_taken_or_refused(running, step):
             assert exc.status == "Discard", exc
             assert step > cap * (1 - 1e-9) and "max_step" in str(exc), exc
         else:
-            assert exc.status == "Discard" and "would not be finite" in str(exc), exc
+            assert exc.status == "Error" and "would not be finite" in str(exc), exc
     else:
         assert math.isfinite(step) and step > 0 and step <= cap * (1 + 1e-9)
         assert np.all(np.isfinite(inst.group(_names(inst, "output")).get()))
@@ -204,6 +209,33 @@ def test_any_step_size_is_taken_or_refused(running, step):
     # the instance still works
     inst.step(inst.clock[0], 3600.0)
     inst.clock[0] += 3600.0
+
+
+# ----- communication points ----------------------------------------------------------------
+@fuzz
+@given(point=st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308,
+                                        -1e308, 86400.0]), values))
+def test_any_communication_point_is_taken_only_at_the_fmus_time(running, point):
+    """Refused with fmi2Error unless it is the FMU's time: a NaN point was once taken,
+    and the FMU's time and fmi2LastSuccessfulTime became NaN."""
+    inst = running
+    inst.set_state_bytes(inst.clean)
+    inst.clock[0] = 0.0
+    inputs = inst.group(_names(inst, "input"))
+    inputs.set(np.ones(inputs.n) * (0.0 if inst.name == "plant" else 1e7))
+    inst.step(0.0, 3600.0)  # the FMU is at t = 1 h, and a successful step ended there
+    state = inst.get_state_bytes()
+    try:
+        inst.step(point, 3600.0)
+    except FmuCallError as exc:
+        assert exc.status == "Error" and "the state is unchanged" in str(exc), exc
+        assert not (math.isfinite(point) and abs(point - 3600.0) <= 1e-9 * 3600.0), exc
+        assert inst.get_state_bytes() == state
+        assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 3600.0
+        inst.step(3600.0, 3600.0)  # still at its time
+    else:
+        assert abs(point - 3600.0) <= 1e-9 * 3600.0, point
+        assert math.isfinite(inst.fmu.getRealStatus(fmi2LastSuccessfulTime))
 
 
 # ----- parameters --------------------------------------------------------------------------
@@ -223,17 +255,6 @@ def _initialised(inst, name, value):
     inst.exit_initialization()
 
 
-#: Known gap: a diffusivity beyond about 1e100 m²/s makes M + dt c K singular to working
-#: precision, which the sparse path (meshes above DENSE_MAX_NODES) reports at doStep as
-#: "internal error: Factor is exactly singular" instead of naming the parameter. The
-#: fuzzing stays out of that band so that it reports anything new.
-OVERFLOWING = {"diffusivity"}
-
-
-def _known_gap(name: str, value) -> bool:
-    return name in OVERFLOWING and math.isfinite(value) and abs(value) > 1e100
-
-
 @pytest.mark.parametrize("fmu", ["plant", "controller"])
 @fuzz
 @given(data=st.data())
@@ -246,7 +267,6 @@ def test_any_parameter_value_is_accepted_or_refused_by_name(fmu, plant_fmu_path,
         name = data.draw(st.sampled_from(reals + integers))
         value = data.draw(values if name in reals else
                           st.integers(min_value=-2**31, max_value=2**31 - 1))
-        assume(not _known_gap(name, value))
         declared = inst.variables[name]
         try:
             _initialised(inst, name, value)
@@ -261,10 +281,12 @@ def test_any_parameter_value_is_accepted_or_refused_by_name(fmu, plant_fmu_path,
                 inst.step(0.0, 86400.0)  # refused with the reason, no crash
             assert step.value.status == "Error", step.value
             return
-        try:
+        try:  # within its range: a day of the default inputs is taken
             inst.step(0.0, 86400.0)
         except FmuCallError as exc:
-            assert exc.status == "Discard" and "internal error" not in str(exc), exc
+            # but a day of sub-steps of a tiny max_step is too many: a shorter step is taken
+            assert exc.status == "Discard" and name == "max_step", exc
+            assert "sub-steps" in str(exc), exc
         else:
             assert np.all(np.isfinite(inst.group(_names(inst, "output")).get()))
 
@@ -375,7 +397,8 @@ def test_unused_q_max_is_still_validated(controller_fmu_path, value):
 @pytest.mark.parametrize("fmu, name, value", [
     ("plant", "density_width_scale", 1e300),  # once an OverflowError in width**2
     ("controller", "gain_time_unit", 1e300),  # once an OverflowError in T**2
-    ("plant", "diffusivity", 1e135),  # the dense level-0 map; see OVERFLOWING
+    ("plant", "diffusivity", 1e135),  # once "Factor is exactly singular" at doStep
+    ("plant", "diffusivity", 1e308),  # once a Discard at every doStep: hosts looped
     ("controller", "W[2,1]", math.nan),  # a row n_demand leaves unused
 ])
 def test_huge_parameters_are_refused_by_name_or_stepped(fmu, name, value, plant_fmu_path,

@@ -21,10 +21,17 @@ def _lines(out):
     return [json.loads(line) for line in (out / SAMPLES).read_text().splitlines()]
 
 
+@pytest.mark.long  # 13 s on 2 cores: CI runs it, -m 'not long' skips it
 def test_sweep_on_two_workers_matches_a_local_run_of_each_sample(quick, fmu_dir, tmp_path,
                                                                    plant_fmu_path,
-                                                                   controller_fmu_path):
+                                                                   controller_fmu_path,
+                                                                   monkeypatch):
+    workers_tmp = tmp_path / "tmp"  # the workers' temporary folder (they start with TMPDIR)
+    workers_tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(workers_tmp))
     result = sweep(quick, 4, 7, tmp_path, fmu_dir, workers=2)
+    # each worker kept its copy of the FMUs in a folder there, and never removed it
+    assert not list(workers_tmp.glob("cosim-sweep-fmus-*"))
     assert result == {**result, "samples": 4, "computed": 4, "failed": 0}
     records = {r["sample"]: r for r in _lines(tmp_path)}
     assert sorted(records) == [0, 1, 2, 3]
@@ -160,3 +167,31 @@ def test_ctrl_c_in_the_terminal_stops_a_sweep_with_one_line(fmu_dir, tmp_path, p
         return not subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True,
                                   text=True).stdout.strip()
     _wait_until(group_empty, "the workers to end", [], timeout=30)
+
+
+@pytest.mark.parametrize("bad, problem", [
+    ([], "not a JSON object"),
+    ({"sample": 1, "factors": [1.0, 2.0], "error": "x"}, "factors: expected a table"),
+    ({"sample": 1, "factors": {"gamma2": 1.0}, "events": 3.0, "series": [[0.0, "a", 1.0]],
+      "conditions_held": True}, "series: expected rows of numbers"),
+])
+def test_a_samples_file_with_a_line_that_is_no_sample_is_refused_naming_it(
+        bad, problem, tmp_path, fmu_dir, plant_fmu_path, controller_fmu_path):
+    """A whole line of samples.jsonl that is not a record run_sample writes failed in the
+    table or the plots, naming neither the file nor the line ("'list' object has no
+    attribute ...")."""
+    import subprocess
+    import sys
+    scenario = load_scenario("scenario-1").with_options(duration=30 * 86400.0)
+    out = tmp_path / "sw"
+    out.mkdir()
+    (out / "sweep.json").write_text(json.dumps({"scenario": scenario.to_json(), "seed": 0}))
+    good = {"sample": 0, "factors": factors(scenario, 0, 0), "error": "RuntimeError: x"}
+    (out / SAMPLES).write_text(json.dumps(good) + "\n" + json.dumps(bad) + "\n")
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", "--samples", "2", "--stop",
+                        "30d", "--quiet", "--out", str(out), "--fmus", str(fmu_dir),
+                        "--no-build"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.stderr.startswith(f"cosim: error: {out / SAMPLES}: line 2: not a sample record "
+                               f"({problem}"), r.stderr
+    assert r.stderr.count("\n") == 1, r.stderr
