@@ -94,11 +94,26 @@ def prepare(scenario: Scenario) -> LoopSetup:
     except ValueError as exc:
         raise ScenarioError(f"{scenario.source}: the controller cannot be built: {exc}") \
             from None
+    _check_ranges(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
     return LoopSetup(scenario, plant_params, dict(scenario.plant), overrides, params, W,
                      production, scenario.start, scenario.step, scenario.n_steps, regions,
                      geometry_file(scenario))
+
+
+def _check_ranges(scenario: Scenario) -> None:
+    """The scenario's and --set's values within the ranges the FMUs declare, refused here
+    naming where they were given: the FMU refuses them too, but at its initialisation,
+    naming only the parameter (and the in-process engine loads no FMU)."""
+    from controller_fmu.table import RANGES as CONTROLLER
+    from plant_fmu.fmu import RANGES as PLANT
+    for section, ranges in (("plant", PLANT), ("controller", CONTROLLER)):
+        for name, value in getattr(scenario, section).items():
+            r = ranges.get(name.split("[")[0])  # W[1,2]: W's range
+            if r and not r["min"] <= value <= r["max"]:
+                raise ScenarioError(f"{scenario.origin(section + '.' + name)}: {value!r} is "
+                                    f"outside the FMU's range [{r['min']!r}, {r['max']!r}]")
 
 
 def check_geometry(scenario: Scenario) -> None:

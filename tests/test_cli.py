@@ -138,6 +138,12 @@ def test_run_history_and_list(tmp_path, fmu_dir):
          "--set plant.refinment=2: not a parameter of the plant FMU"),
         (["run", "--set", "plant.diffusivity=-1"],
          "--set plant.diffusivity=-1: diffusivity must be positive"),
+        # outside the range the FMU declares: named as typed, before any FMU is loaded
+        (["run", "--set", "plant.diffusivity=1e308"],
+         "--set plant.diffusivity=1e+308: 1e+308 is outside the FMU's range [1e-06, 10000.0]"),
+        (["run", "--set", "controller.Q_max=1e9"],
+         "--set controller.Q_max=1000000000.0: 1000000000.0 is outside the FMU's range "
+         "[1e-06, 1000000.0]"),
         (["run", "--step", "0"], "--step: invalid duration '0': must be positive"),
         (["run", "--stop", "0"], "--stop: invalid duration '0': must be positive"),
         (["validate", "bad.toml"], "bad.toml: not an FMU (an FMU is a zip archive"),

@@ -23,6 +23,12 @@ def _summary(path):
     """summary.json but what may differ between runs of one scenario: the wall times and
     the resume's provenance."""
     s = json.loads((path / "summary.json").read_text())
+    # the built-in files by name: a process started outside the checkout (the resumes
+    # below, in CI's non-editable install) finds them in site-packages, the tests' own
+    # process in the checkout
+    for k in ("source", "geometry"):
+        if isinstance(s.get(k), str):
+            s[k] = os.path.basename(s[k])
     return {k: v for k, v in s.items() if k not in WALL + RESUME_KEYS}
 
 
