@@ -83,20 +83,12 @@ def _same_file(fd: int, partial: Path) -> bool:
 
 
 @contextmanager
-def replacing(path: Path, durable: bool = False, keep_suffix: bool = False,
-              shared: bool = False):
-    """Yields the partial path to write (a new, empty file); renames it onto ``path`` on
-    success. Every partial name is this call's own, so writers side by side (the user
-    cache) never share one; ``shared`` is kept for the callers that say so."""
-    path = Path(path)
+def _publishing(path: Path, keep_suffix: bool, durable: bool):
+    """(descriptor, name) of a new partial beside ``path``, renamed onto it when the block
+    ends, removed (while it is still ours) when the block raises."""
     fd, partial = _create_partial(path, keep_suffix)
     try:
-        yield partial
-        # the caller wrote through the name: if someone swapped the file under it, what
-        # is there now is not what was written, and must not be published
-        if not _same_file(fd, partial):
-            raise PartialFileError(f"{partial}: replaced by another file while it was "
-                                   f"written; {path.name} was not written")
+        yield fd, partial
         if durable:
             os.fsync(fd)
         os.replace(partial, path)
@@ -106,6 +98,22 @@ def replacing(path: Path, durable: bool = False, keep_suffix: bool = False,
         raise
     finally:
         os.close(fd)
+
+
+@contextmanager
+def replacing(path: Path, durable: bool = False, keep_suffix: bool = False,
+              shared: bool = False):
+    """Yields the partial path to write (a new, empty file); renames it onto ``path`` on
+    success. Every partial name is this call's own, so writers side by side (the user
+    cache) never share one; ``shared`` is kept for the callers that say so."""
+    path = Path(path)
+    with _publishing(path, keep_suffix, durable) as (fd, partial):
+        yield partial
+        # the caller wrote through the name: if someone swapped the file under it, what
+        # is there now is not what was written, and must not be published
+        if not _same_file(fd, partial):
+            raise PartialFileError(f"{partial}: replaced by another file while it was "
+                                   f"written; {path.name} was not written")
 
 
 def atomic_write(path: Path, data: str | bytes, durable: bool = False,
@@ -115,20 +123,10 @@ def atomic_write(path: Path, data: str | bytes, durable: bool = False,
     path = Path(path)
     if isinstance(data, str):
         data = data.encode("utf-8")
-    fd, partial = _create_partial(path, False)
-    try:
+    with _publishing(path, False, durable) as (fd, _):
         view = memoryview(data)
         while view:
             view = view[os.write(fd, view):]
-        if durable:
-            os.fsync(fd)
-        os.replace(partial, path)
-    except BaseException:
-        if _same_file(fd, partial):
-            partial.unlink(missing_ok=True)
-        raise
-    finally:
-        os.close(fd)
     return path
 
 

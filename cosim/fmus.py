@@ -20,14 +20,11 @@ among them, not its bytes, which also name the Python that built it.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from pathlib import Path
 
-import pythonfmu
-
-from fmi_facade.build import fmu_fingerprint, fmu_geometry, is_current, source_files
+from fmi_facade.build import fmu_fingerprint, fmu_geometry, is_current, sources_digest
 from reservoir.geometry import DEFAULT_GEOMETRY
 from reservoir.regions import output_regions
 
@@ -66,17 +63,6 @@ def stale(fmu_dir: Path, names=ALL) -> list[str]:
                                                fingerprint(shipped[n], extra=n))]
 
 
-def sources_digest(packages: list[Path], extra: str = "") -> str:
-    """The sha256 of ``packages``' sources (the C layer's among them), pythonfmu's version
-    and ``extra``: :func:`fmi_facade.build.fingerprint` without the interpreter, which
-    only decides whether an FMU must be rebuilt where it runs, not what it computes."""
-    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n".encode())
-    for f in source_files(packages):
-        h.update(f"{f.parent.name}/{f.name}\n".encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
-
 def _build_extra(name: str, geometry=None) -> str:
     """The ``extra`` of the FMU's build fingerprint (fmi_facade.build.build_if_stale)."""
     identifier = model_identifier(name, geometry)
@@ -86,7 +72,9 @@ def _build_extra(name: str, geometry=None) -> str:
 
 
 def source_identity(name: str, geometry=None) -> str:
-    """The identity of FMU ``name`` for ``geometry`` as the installed sources build it."""
+    """The identity of FMU ``name`` for ``geometry`` as the installed sources build it:
+    the build fingerprint without the interpreter, which only decides whether an FMU must
+    be rebuilt where it runs, not what it computes."""
     return sources_digest(packages()[name], _build_extra(name, geometry))
 
 

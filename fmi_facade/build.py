@@ -96,14 +96,19 @@ def interpreter_identity() -> str:
     return f"{exe.parent}\n{os.path.realpath(exe)}"
 
 
-def fingerprint(packages: list[Path], extra: str = "") -> str:
-    # the native helper bakes in this Python's paths: another Python means another FMU
-    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n"
-                       f"{interpreter_identity()}\n".encode())
+def sources_digest(packages: list[Path], extra: str = "", salt: str = "") -> str:
+    """The sha256 of ``packages``' sources (the C layer's among them), pythonfmu's version,
+    ``extra`` and ``salt``."""
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n{extra}\n{salt}".encode())
     for f in source_files(packages):
         h.update(f"{f.parent.name}/{f.name}\n".encode())
         h.update(f.read_bytes())
     return h.hexdigest()
+
+
+def fingerprint(packages: list[Path], extra: str = "") -> str:
+    # the native helper bakes in this Python's paths: another Python means another FMU
+    return sources_digest(packages, extra, f"{interpreter_identity()}\n")
 
 
 def fmu_fingerprint(fmu: Path, entry: str = FINGERPRINT_ENTRY) -> str | None:
