@@ -11,8 +11,11 @@ machine, the date and the commit printed first. Medians of ``--repeat`` interlea
    (``benchmarks/boundary_floor.py``: two FMUs whose slaves do nothing);
 3. the per-step cost at refinement levels 2..4 and the growth exponent, quiet and with a
    second CPU-bound process (another ``cosim run`` in a loop) on the other core;
-4. the monolithic BDF comparison (``benchmarks/monolithic_bdf.py``, 3 years) and the
-   sweep speed-up on 2 workers (``benchmarks/sweep_speedup.py``) unless ``--quick``;
+4. the steps in C against numpy and against the commit before them
+   (``benchmarks/native_step.py``: the kernels alone, the closed loop through the FMUs
+   and in a C host), the monolithic BDF comparison (``benchmarks/monolithic_bdf.py``,
+   3 years) and the sweep speed-up on 2 workers (``benchmarks/sweep_speedup.py``) unless
+   ``--quick``;
    with ``--instructions``, instructions a step under valgrind
    (``benchmarks/instructions.py``): the figures that do not move with the load.
 """
@@ -46,7 +49,8 @@ def header() -> None:
     print(f"# benchmarks/all.py, {dt.datetime.now().isoformat(timespec='seconds')}, commit "
           f"{commit}{' (with uncommitted changes)' if dirty else ''}")
     print(f"# {os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, numpy "
-          f"{np.__version__}, OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '-')}")
+          f"{np.__version__}, OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '-')}, "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 def per_call(f, n: int) -> float:
@@ -166,7 +170,8 @@ def scaling(fmus: Path, levels, loaded: bool) -> None:
 
 
 def scripts(fmus: Path, instructions: bool) -> None:
-    runs = [("monolithic_bdf.py", ["--years", "3", "--budget", "300", "--fmus", str(fmus)]),
+    runs = [("native_step.py", []),
+            ("monolithic_bdf.py", ["--years", "3", "--budget", "300", "--fmus", str(fmus)]),
             ("sweep_speedup.py", ["--fmus", str(fmus)])]
     if instructions:
         runs.append(("instructions.py", ["--fmus", str(fmus.resolve())]))

@@ -30,10 +30,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmi_facade import kernels
 from fmi_facade.slave import StepFailed, TableSlave, all_finite
 from reservoir.regions import output_regions
 
 from .configure import build_law
+from .kernel import ControllerKernel, supported
 from .law import SampledSuperTwisting, stacked_tracking_errors
 from .table import controller_table
 
@@ -91,6 +93,17 @@ class SuperTwistingController(TableSlave):
         self._D_used = self.TABLE.index_of(self._groups["D"][:law.n_r])
         self._residual_used = self.TABLE.index_of(self._groups["demand_residual"][:law.n_r])
         self.values[self._vr["demand_residual"]] = 0.0
+        step = self.kernel_step("controller_step")
+        kernel = None
+        if step is not None and supported(law):
+            every, g = np.arange(len(self.values)), self._groups
+            vrs = {"inputs": every[self._input_vrs], "y": every[self._measured],
+                   "r": every[self._references], "D": every[self._D_used],
+                   "Q_ff": g["Q_ff"], "Q": g["Q"], "sigma": g["sigma"], "nu": g["nu"],
+                   "residual": every[self._residual_used], "limit": [self._limit_vr]}
+            kernel = ControllerKernel(law, self.values, vrs, step)
+            kernel.set_scale(self._gamma10, self._R0star)
+        self.offer_kernel(kernels.CONTROLLER, kernel)
         self._built_for = key
 
     # ----- inputs and outputs ---------------------------------------------------------------
@@ -125,12 +138,21 @@ class SuperTwistingController(TableSlave):
         if not np.all(np.isfinite(out.Q)):
             self._fail("initialization: the initial command is not finite")
         self._write(out)
+        if self.kernel is not None:
+            self.kernel.load(self.controller)
 
     def advance(self, t: float, h: float) -> str | None:
         with np.errstate(all="ignore"):  # extreme inputs overflow: refused below
             return self._advance(h)
 
     def _advance(self, h: float) -> str | None:
+        if self.kernel is not None:
+            done = self.kernel.step(h)
+            if done == kernels.OK:
+                return None
+            if done == kernels.BAD_INPUT:
+                return self._samples()  # the message naming the input
+            return StepFailed("the command or nu would not be finite")
         samples = self._samples()
         if isinstance(samples, str):
             return samples
@@ -145,7 +167,9 @@ class SuperTwistingController(TableSlave):
 
     # ----- state ----------------------------------------------------------------------------
     def model_arrays(self) -> dict[str, np.ndarray]:
-        return self.controller.get_state()
+        return (self.kernel or self.controller).get_state()
 
     def restore_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         self.controller.set_state(arrays)
+        if self.kernel is not None:
+            self.kernel.load(self.controller)

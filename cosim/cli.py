@@ -525,7 +525,10 @@ def cmd_list(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    from fmpy import read_model_description
     from fmpy.validation import validate_fmu
+
+    from fmi_facade.build import stepping_path
     problems = 0
     for fmu in args.fmus:
         if not Path(fmu).is_file():
@@ -538,6 +541,14 @@ def cmd_validate(args) -> int:
             print(f"{fmu}: {p}")
         if not found:
             print(f"{fmu}: no problems")
+        identifier = read_model_description(str(fmu)).coSimulation.modelIdentifier
+        if identifier.startswith(("ReservoirPlant", "SuperTwistingController")):
+            print(f"{fmu}: stepping: {stepping_path(Path(fmu))}")
+        else:
+            print(f"{fmu}: stepping: Python (this model has no C kernel)")
+        if identifier.startswith("SuperTwistingController"):
+            print(f"{fmu}: (a law with rate limits on demand rows that share wells steps in "
+                  f"Python: scipy's bounded least squares)")
         problems += len(found)
     return min(problems, 255)
 

@@ -68,7 +68,7 @@ class {name}(_Facade.for_geometry(_GEOMETRY_FILE)):
 """
 #: the geometry file an FMU was built for, when it is not the installed one
 GEOMETRY_FILE_ENTRY = "resources/geometry.toml"
-_SOURCE_SUFFIXES = {".py", ".toml", ".csv", ".c"}
+_SOURCE_SUFFIXES = {".py", ".toml", ".csv", ".c", ".h"}
 
 
 def shipped(name: str) -> bool:
@@ -134,6 +134,24 @@ def is_current(fmu: Path, print_: str) -> bool:
             return any(n.endswith("_pythonfmu.so") for n in z.namelist())
     except (OSError, zipfile.BadZipFile):
         return False
+
+
+#: compiled into the layer with its kernels (fmi_facade/native/cosim_fmi2.c)
+STEPPING_MARK = b"cosim-stepping: C kernels"
+
+
+def stepping_path(fmu: Path) -> str:
+    """Which arithmetic the FMU's fmi2DoStep runs, read from its Linux binary: "C
+    kernels" (our layer runs them without entering Python), or numpy and why."""
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        layers = [n for n in names if n.startswith("binaries/linux64/") and n.endswith(".so")
+                  and not n.endswith("_pythonfmu.so")]
+        if not any(n.endswith("_pythonfmu.so") for n in names) or not layers:
+            return "numpy (no C layer: built where no C compiler was found; loads in fmpy only)"
+        if STEPPING_MARK in z.read(layers[0]):
+            return "C kernels (fmi2DoStep runs them in the FMU's C layer, without Python)"
+    return "numpy (its C layer predates the kernels: rebuild it)"
 
 
 def fmu_geometry(fmu: Path) -> str | None:

@@ -29,6 +29,10 @@ class Outcome(ctypes.Structure):
                 ("terminated", ctypes.c_int32), ("reserved", ctypes.c_int32),
                 ("n_values", ctypes.c_uint64), ("values", ctypes.c_void_p),
                 ("serve", ctypes.c_void_p),
+                ("time", ctypes.c_double), ("kernel", ctypes.c_int64),
+                ("context", ctypes.c_void_p), ("generation", ctypes.c_uint64),
+                ("native_steps", ctypes.c_uint64), ("plant_step", ctypes.c_void_p),
+                ("controller_step", ctypes.c_void_p),
                 ("message", ctypes.c_char * MESSAGE_SIZE)]
 
 

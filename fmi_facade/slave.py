@@ -145,7 +145,11 @@ class TableSlave(Fmi2Slave):
         # The stepping loop sets and gets the same few lists of references every step:
         # they are validated once per (kind, references, phase) and cached as an index.
         self._checked: dict[tuple, np.ndarray] = {}
+        #: the step in C the layer runs (:meth:`offer_kernel`); then its buffers, not the
+        #: model's own, hold the state
+        self.kernel = None
         self.phase = "instantiated"
+        self._time = 0.0
         self.time = 0.0
         self.error = ""
 
@@ -189,6 +193,35 @@ class TableSlave(Fmi2Slave):
         self._phase = value
         if self._outcome is not None:  # the layer checks fmi2SetupExperiment with it
             self._outcome.phase = PHASES.index(value)
+
+    @property
+    def time(self) -> float:
+        """The FMU's time [s]; with the layer, in the struct it shares, since the layer's
+        fmi2DoStep advances it when it runs the kernel itself."""
+        return self._outcome.time if self._outcome is not None else self._time
+
+    @time.setter
+    def time(self, value: float) -> None:
+        if self._outcome is not None:
+            self._outcome.time = value
+        self._time = value
+
+    # ----- the step in C (fmi_facade/native/kernels.h) ------------------------------------
+    def kernel_step(self, name: str):
+        """The layer's kernel ``name`` ("plant_step", "controller_step") as a ctypes
+        function, or None without the layer: the slave then steps with numpy."""
+        from . import kernels
+        return kernels.step_function(getattr(self._outcome, name)) if self._outcome else None
+
+    def offer_kernel(self, kind: int, kernel) -> None:
+        """Let the layer's fmi2DoStep run ``kernel`` (a PlantKernel or ControllerKernel;
+        None: no kernel) without Python. Called after every rebuild: the struct it points
+        at is republished, with a new generation, before the old one may go."""
+        if self._outcome is not None:
+            self._outcome.kernel = kind if kernel is not None else 0
+            self._outcome.context = kernel.pointer if kernel is not None else None
+            self._outcome.generation += 1
+        self.kernel = kernel
 
     # ----- errors -------------------------------------------------------------------------
     def _report(self, status: int, message: str) -> None:

@@ -48,13 +48,18 @@ class _Dense:
         return u_new
 
 
+def sparse_lu(A: sp.spmatrix):
+    """SuperLU's factors of the step matrix A = M + dt c K (Pr A Pc = L U). A is
+    symmetric positive definite: a symmetric ordering and no pivoting give less fill
+    than SuperLU's default (at level 4, 6.1e6 against 7.7e6 entries in L + U, and a
+    solve 0.7 times as long, measured here)."""
+    return splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options=dict(SymmetricMode=True))
+
+
 class _Sparse:
     def __init__(self, A: sp.spmatrix, M: sp.spmatrix, S: sp.csr_matrix, dt: float):
-        # A is symmetric positive definite: a symmetric ordering and no pivoting give
-        # less fill than SuperLU's default (at level 4, 6.1e6 against 7.7e6 entries in
-        # L + U, and a solve 0.7 times as long, measured here)
-        self.lu = splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        self.lu = sparse_lu(A)
         self.M, self.S = M, S
 
     def forcing(self, Q: np.ndarray, dt: float) -> np.ndarray:

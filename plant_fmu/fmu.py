@@ -12,12 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fmi_facade import state_blob
+from fmi_facade import kernels, state_blob
 from fmi_facade.slave import StepFailed, TableSlave
 from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
 from reservoir.parameters import PRESSURE_LIMIT_MAX, PlantParameters
 
+from .kernel import PlantKernel
 from .model import LIMIT_OUTPUTS, NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
 
 MODEL_IDENTIFIER = "ReservoirPlant"
@@ -200,6 +201,11 @@ class ReservoirPlant(TableSlave):
         params = self._parameters()
         if self.model is None or self.model.params != params:
             self.model = ReservoirModel(params, self.GEOMETRY)
+            step = self.kernel_step("plant_step")
+            every = np.arange(len(self.values))
+            kernel = None if step is None else PlantKernel(
+                self.model, self.values, every[self._q_vrs], every[self._out_vrs], step)
+            self.offer_kernel(kernels.PLANT, kernel)
             self._initial_state_from_resources()
 
     def _initial_state_from_resources(self) -> None:
@@ -214,7 +220,14 @@ class ReservoirPlant(TableSlave):
         self.restore_arrays(arrays)
 
     def initial_outputs(self) -> None:
-        self.values[self._out_vrs] = self.model.outputs()
+        self._write_outputs()
+
+    def _write_outputs(self) -> None:
+        """The outputs of the state, computed as the steps compute them."""
+        if self.kernel is not None:
+            self.kernel.write_outputs()
+        else:
+            self.values[self._out_vrs] = self.model.outputs()
 
     def advance(self, t: float, h: float) -> str | None:
         # (numpy's warnings: the model silences its own)
@@ -224,9 +237,15 @@ class ReservoirPlant(TableSlave):
                     f"{self.model.params.max_step:g} s (at most {MAX_SUBSTEPS}); take "
                     f"shorter steps or raise max_step")
         Q = self.values[self._q_vrs]
-        # (a negligible step changes nothing and never looks at Q)
-        if self.model.step(Q, h) and (h >= NEGLIGIBLE_STEP or np.isfinite(Q).all()):
-            self.values[self._out_vrs] = self.model.last_outputs
+        if h < NEGLIGIBLE_STEP:  # changes nothing and never looks at Q
+            stepped = True
+        elif self.kernel is not None:  # which commits the outputs with the state
+            stepped = self.kernel.step(h) == kernels.OK
+        else:
+            stepped = self.model.step(Q, h)
+            if stepped:
+                self.values[self._out_vrs] = self.model.last_outputs
+        if stepped and (h >= NEGLIGIBLE_STEP or np.isfinite(Q).all()):
             return None
         # a non-finite Q makes the outputs non-finite, so it is looked for only here
         if not np.isfinite(Q).all():
@@ -236,6 +255,10 @@ class ReservoirPlant(TableSlave):
                           f"inputs gives non-finite pressures or rates")
 
     def model_arrays(self) -> dict[str, np.ndarray]:
+        if self.kernel is not None:
+            s = self.kernel.state
+            return {"u": s.u, "R": s.R, "events": np.array(s.events),
+                    "events_region": s.events_region}
         s = self.model.state
         return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events),
                 "events_region": self.model.outputs()[self.model.events_index + 1:
@@ -250,4 +273,6 @@ class ReservoirPlant(TableSlave):
                                       events=float(arrays["events"]),
                                       events_region=None if by_region is None
                                       else by_region.copy())
-        self.values[self._out_vrs] = self.model.outputs()
+        if self.kernel is not None:
+            self.kernel.state = self.model.state
+        self._write_outputs()

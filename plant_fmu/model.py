@@ -129,8 +129,14 @@ class ReservoirModel:
         self._of_R = np.vstack([d.mean_weights,
                                 d.region_weights * (d.region_area / d.area)[:, None],
                                 d.region_weights[m_u]])
-        if not self.diffusion.dense:  # no dense product that grows with the mesh
-            self._of_u, self._of_R = sp.csr_matrix(self._of_u), sp.csr_matrix(self._of_R)
+        # Sparse rows at every level: no dense product that grows with the mesh, and
+        # scipy's CSR product sums each row in index order, as the FMU's C kernel does
+        # (plant_fmu/kernel.py), so both give the same outputs of the same state to the
+        # last bit. (A BLAS dot sums in another order: R = R* everywhere then gave y_R
+        # a relative 4e-15 from R*, enough to flip sign(sigma_R) at t0 under l = -1.)
+        self._of_u, self._of_R = sp.csr_matrix(self._of_u), sp.csr_matrix(self._of_R)
+        self._of_u.sort_indices()
+        self._of_R.sort_indices()
         self._scratch = np.empty(d.n_nodes)  # the step's work arrays (never in a state)
         self._minus_g, self._step_integral = np.empty(d.n_nodes), np.empty(d.n_nodes)
         #: the rows of ``_of_R`` that are counted: events, then each region's share

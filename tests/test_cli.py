@@ -172,6 +172,22 @@ def test_validate_exit_code_counts_problems(plant_fmu_path, controller_fmu_path,
     r = cosim("validate", str(plant_fmu_path), str(controller_fmu_path),
               str(build_signals_fmu(fmu_dir)))
     assert r.returncode == 0 and r.stdout.count("no problems") == 3
+    assert r.stdout.count("stepping: C kernels") == 2
+    assert r.stdout.count("stepping: Python (this model has no C kernel)") == 1
+
+
+def test_validate_tells_an_fmu_without_its_c_layer(plant_fmu_path, tmp_path):
+    """pythonfmu's binary alone (an FMU built where no C compiler was found): numpy."""
+    import zipfile
+    bare = tmp_path / "ReservoirPlant.fmu"
+    with zipfile.ZipFile(plant_fmu_path) as z, zipfile.ZipFile(bare, "w") as out:
+        for name in z.namelist():
+            if name == "binaries/linux64/ReservoirPlant.so":
+                continue
+            data = z.read(name)
+            out.writestr(name.replace("_pythonfmu.so", ".so"), data)
+    r = cosim("validate", str(bare))
+    assert "stepping: numpy (no C layer" in r.stdout, r.stdout
 
 
 def test_an_unwritable_output_folder_is_refused_before_anything_runs(tmp_path):

@@ -32,6 +32,9 @@ NUMERICS_EXCEPTIONS = {
     "controller_fmu/fmu.py",    # the SuperTwistingController facade
     "controller_fmu/build.py",  # build_controller_fmu
     "controller_fmu/table.py",  # the controller's FMI variable table (fmi_facade.variables)
+    # the steps in C that the FMUs' layer runs, pointed at the slaves' buffers
+    "plant_fmu/kernel.py",
+    "controller_fmu/kernel.py",
 }
 
 

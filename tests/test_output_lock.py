@@ -38,15 +38,19 @@ def test_a_second_writer_is_refused_in_one_line(tmp_path, fmu_dir):
 
 @pytest.mark.long  # 8 s on 2 cores: CI runs it, -m 'not long' skips it
 def test_two_runs_into_one_folder_do_not_mix(tmp_path, fmu_dir):
-    """The first run holds the folder for all of its run (31 years: it is still in its
-    loop when the second has waited out its grace); the second is refused."""
+    """The first run holds the folder for all of its run; the second is refused. The
+    first is stopped (SIGSTOP) in its loop, so that it still holds the folder when the
+    second has waited out its grace, however fast its 31 years run (1 s since the
+    steps run in C)."""
+    import signal
     out = tmp_path / "out"
     first = _cosim("run", "--no-plots", "--quiet", "--checkpoint-every", "30d",
                    "--out", str(out), "--fmus", str(fmu_dir))
     try:
         deadline = time.monotonic() + 120
         while not (out / "checkpoint.bin").exists() and time.monotonic() < deadline:
-            time.sleep(0.02)  # the first run is in its loop
+            time.sleep(0.005)  # the first run is in its loop
+        first.send_signal(signal.SIGSTOP)
         second = _cosim(*RUN, "--out", str(out), "--fmus", str(fmu_dir))
         _, err = second.communicate(timeout=120)
         assert second.returncode == 1 and "another cosim command is writing there" in err

@@ -22,8 +22,14 @@ import sysconfig
 from pathlib import Path
 
 SOURCE = Path(__file__).with_name("cosim_fmi2.c")
-#: compiled with it: the check that no other user can replace the Python it runs
-SOURCES = (SOURCE, SOURCE.with_name("trusted_path.c"))
+#: the steps in C (kernels.h), compiled into the layer and, for the tests, on their own
+KERNEL_SOURCES = (SOURCE.with_name("plant_kernel.c"), SOURCE.with_name("controller_kernel.c"))
+#: compiled with it: the check that no other user can replace the Python it runs, and
+#: the kernels
+SOURCES = (SOURCE, SOURCE.with_name("trusted_path.c"), *KERNEL_SOURCES)
+#: -ffp-contract=off: no fused multiply-add, so a kernel's arithmetic is the same
+#: wherever the FMU runs; no -march, since an FMU moves between machines
+OPTIMISE = ("-O3", "-ffp-contract=off")
 #: what the FMU's code imports that the FMU does not ship (pythonfmu's run-time part is
 #: shipped, under the FMU's private package name: fmi_facade.private_names)
 MODULES = ("numpy", "scipy", "skfem")
@@ -57,10 +63,10 @@ def add_layer(folder: Path, identifier: str, guid: str, fingerprint: str,
         raise NativeBuildError("cc not found: install a C compiler (cc) to build the FMU's "
                                "binary")
     include = sysconfig.get_paths()["include"]
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
+    cmd = [cc, "-shared", "-fPIC", *OPTIMISE, "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
            "-fvisibility=hidden", "-pthread", "-o", str(out), *map(str, SOURCES), f"-I{include}",
            f'-DCOSIM_IDENTIFIER="{identifier}"', f'-DCOSIM_MODULES="{" ".join(modules)}"',
-           f'-DCOSIM_GUID="{guid}"', f'-DCOSIM_FINGERPRINT="{fingerprint}"', "-ldl"]
+           f'-DCOSIM_GUID="{guid}"', f'-DCOSIM_FINGERPRINT="{fingerprint}"', "-ldl", "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode < 0:  # killed (a Ctrl-C reaches the compiler too): not "no compiler"
         raise RuntimeError(f"compiling {SOURCE.name}: the C compiler was stopped by "
@@ -95,3 +101,18 @@ def python_config(build_python: str | None = None, python: str | None = None,
 build = {build_python or ""}
 python = {python or ""}
 """
+
+
+def kernel_library(folder: Path, extra=()) -> Path:
+    """The kernels alone as ``folder/kernels.so``, compiled as in the layer (``extra``:
+    more flags): for the tests that run them against the numpy model without an FMU."""
+    cc = c_compiler()
+    if cc is None:
+        raise NativeBuildError("cc not found: the kernels need a C compiler")
+    out = Path(folder) / "kernels.so"
+    cmd = [cc, "-shared", "-fPIC", *OPTIMISE, *extra, "-Wall", "-o", str(out),
+           *map(str, KERNEL_SOURCES), "-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode:
+        raise NativeBuildError(f"compiling the kernels failed: {run.stderr.strip()}")
+    return out

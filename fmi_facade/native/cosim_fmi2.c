@@ -41,6 +41,10 @@
  *   4. fmi2GetReal and fmi2SetReal of the stepping loop without Python: the slave shares
  *      its array of values with this layer, which copies Reals in and out of it in the
  *      step phase (see served()).
+ *   5. fmi2DoStep without Python: a slave that offers a kernel (kernels.h) has its step
+ *      run here, on the buffers it shares, when the call is one its Python would take
+ *      (see native_step()). Anything else (another phase, another step size, a
+ *      non-finite input or result) goes to Python, which refuses it or steps itself.
  *
  * The layer links no libpython itself: every Python function it calls is looked up with
  * dlsym once an interpreter is chosen, so that it loads in any host.
@@ -51,6 +55,7 @@
  */
 #define _GNU_SOURCE
 #include <Python.h>
+#include <math.h>
 #include <dlfcn.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -117,10 +122,21 @@ struct cosim_outcome {
     uint64_t n_values;
     double *values;
     const uint8_t *serve;
+    /* Python sets up, C steps (kernels.h): the slave's time, and the kernel it asks
+     * fmi2DoStep to run with its context (KERNEL_NONE: every step goes to Python). The
+     * slave republishes both, with a new generation, whenever it rebuilds them; the
+     * kernels' addresses are this layer's, for the slave's own calls. */
+    double time;
+    int64_t kernel;
+    void *context;
+    uint64_t generation;
+    uint64_t native_steps; /* steps this layer ran without entering Python */
+    void *plant_step, *controller_step;
     char message[MESSAGE_SIZE]; /* the first reason recorded during the call */
 };
 #define SERVE_GET 1u
 #define SERVE_SET 2u
+#include "kernels.h"
 
 typedef struct {
     int dead;                    /* pythonfmu returned fmi2Fatal: the instance is gone */
@@ -129,6 +145,8 @@ typedef struct {
     char name[256];
     double start, last_time;     /* start time; end of the last successful step */
     fmi2Status last_step;        /* status of the last fmi2DoStep */
+    int logging_on;              /* loggingOn, as fmi2SetDebugLogging last set it */
+    uint64_t steps;              /* successful fmi2DoSteps, by Python or by native_step() */
     fmi2FMUstate *states;        /* the live states this instance returned */
     size_t n_states, states_size;
     struct cosim_outcome out;
@@ -954,8 +972,11 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     }
     *L = probe_layer;
     L->last_time = 0.0;
+    L->out.plant_step = (void *)cosim_plant_step;
+    L->out.controller_step = (void *)cosim_controller_step;
     begin(L);
     offer_outcome(L, 1);
+    L->logging_on = logging_on;
     L->inner = in_fmi2Instantiate(name, type, guid, uri, &L->cb, visible, logging_on);
     offer_outcome(L, 0);
     if (L->out.message[0])
@@ -999,7 +1020,11 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
     for (size_t i = 0; i < n; i++)
         if (!categories[i])
             REFUSE("fmi2SetDebugLogging: category %zu is a null string", i);
-    return finish(L, in_fmi2SetDebugLogging(L->inner, on, n, categories), "fmi2SetDebugLogging");
+    fmi2Status s = finish(L, in_fmi2SetDebugLogging(L->inner, on, n, categories),
+                          "fmi2SetDebugLogging");
+    if (s <= fmi2Warning)
+        L->logging_on = on;
+    return s;
 }
 
 static const char *PHASE_NAMES[] = {"instantiated", "initialization", "step", "terminated",
@@ -1032,13 +1057,32 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_def
     { ENTER(c); return finish(L, in_##name(L->inner), #name); }
 FORWARD0(fmi2EnterInitializationMode)
 FORWARD0(fmi2ExitInitializationMode)
-FORWARD0(fmi2Terminate)
+
+/* With logging on, which arithmetic stepped this instance: the account a user (or a
+ * test) can check that fmi2DoStep ran without Python. */
+EXPORT fmi2Status fmi2Terminate(fmi2Component c)
+{
+    ENTER(c);
+    fmi2Status s = finish(L, in_fmi2Terminate(L->inner), "fmi2Terminate");
+    if (s <= fmi2Warning && L->logging_on) {
+        char text[512];
+        snprintf(text, sizeof text, "%s: stepping path %s: %llu of %llu steps ran in C "
+                 "without entering Python", COSIM_IDENTIFIER,
+                 L->out.kernel != KERNEL_NONE ? "C kernel" : "numpy (no kernel for this model)",
+                 (unsigned long long)L->out.native_steps, (unsigned long long)L->steps);
+        emit(&L->cb, L->name, fmi2OK, text);
+    }
+    return s;
+}
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     ENTER(c);
     L->out.values = NULL; /* the old slave's buffer goes with it; the new one offers its own */
     L->out.serve = NULL;
+    L->out.kernel = KERNEL_NONE;
+    L->out.context = NULL;
+    L->out.native_steps = L->steps = 0;
     offer_outcome(L, 1);
     fmi2Status s = in_fmi2Reset(L->inner);
     offer_outcome(L, 0);
@@ -1252,13 +1296,42 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
     return s;
 }
 
+/* What `cosim validate` looks for in this binary (cosim.fmus.stepping_path) */
+__attribute__((used)) static const char STEPPING_MARK[] = "cosim-stepping: C kernels";
+
+/* The step of item 5 at the top, when the slave's own do_step would take it the same way:
+ * the step phase, a positive finite step from the FMU's time (slave.TableSlave.do_step's
+ * checks) and a kernel that commits. 0: Python takes the call, the state untouched. */
+static int native_step(Layer *L, double t, double h)
+{
+    struct cosim_outcome *o = &L->out;
+    if (o->phase != 2 || !o->context || !(isfinite(h) && h > 0) || !isfinite(t) ||
+        !isfinite(t + h) || !(fabs(t - o->time) <= 1e-9 * fmax(1.0, fabs(o->time))))
+        return 0;
+    int done = o->kernel == KERNEL_PLANT ? cosim_plant_step(o->context, h)
+             : o->kernel == KERNEL_CONTROLLER ? cosim_controller_step(o->context, h) : -1;
+    if (done != KERNEL_OK)
+        return 0;
+    o->time = t + h;
+    o->native_steps++;
+    return 1;
+}
+
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior)
 {
     ENTER(c);
+    if (native_step(L, t, h)) {
+        L->last_step = fmi2OK;
+        L->last_time = t + h;
+        L->steps++;
+        return fmi2OK;
+    }
     fmi2Status s = finish(L, in_fmi2DoStep(L->inner, t, h, no_set_prior), "fmi2DoStep");
     L->last_step = s;
-    if (s <= fmi2Warning)
+    if (s <= fmi2Warning) {
         L->last_time = t + h;
+        L->steps++;
+    }
     return s;
 }
 

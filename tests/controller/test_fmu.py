@@ -149,9 +149,12 @@ def test_fmu_with_feedforward_equals_pure_law(fmu):
             inst.f.doStep(currentCommunicationPoint=(k - 1) * H, communicationStepSize=H)
             ref = ctrl.step(H, sigma, D, feedforward(k))
         got = inst.outputs()
-        assert np.array_equal(got["Q"], ref.Q)
+        # the FMU steps with its C kernel: the same arithmetic in another order
+        assert np.abs(got["Q"] - ref.Q).max() <= 1e-12 * np.abs(ref.Q).max()
         # 0.08 m^3/s cannot deliver this demand: the residual is reported, not hidden
-        assert np.array_equal(got["demand_residual"], W @ ref.Q - D)
+        residual = W @ ref.Q - D
+        assert np.abs(got["demand_residual"] - residual).max() <= 1e-12 * np.abs(D).max()
+        assert np.abs(residual).max() > 1e-3 * np.abs(D).max()
     inst.close()
 
 
@@ -191,6 +194,8 @@ def test_fmu_run_equals_pure_law(fmu, case):
     for a, b in zip(got, ref):
         for key in b:
             scale = max(np.abs(b[key]).max(), 1e-300)
+            if key == "demand_residual":  # W Q - D: round-off of terms of size W Q
+                scale = max(scale, 29 * np.abs(b["Q"]).max())
             assert np.abs(a[key] - b[key]).max() <= 1e-12 * scale, key
     if case != "scenario1":
         assert np.abs(np.concatenate([g["Q"] for g in got])).max() <= 0.08 * (1 + 1e-14)

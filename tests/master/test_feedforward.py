@@ -12,6 +12,7 @@ import pytest
 from cosim.feedforward import schedule_of
 from cosim.scenario import ScenarioError, load_scenario
 from cosim.simulation import simulate
+from tests.columns import assert_columns_close
 
 DAY = 86400.0
 
@@ -40,13 +41,15 @@ def test_the_open_loop_replay_through_the_fmu_counts_the_optimums_events(design,
 
 def test_on_the_nominal_plant_the_loop_stays_in_its_band_around_the_schedule(design,
                                                                               fmu_dir):
-    """sigma starts at 0 and its round-off (1e-9 Pa) is enough for the discrete
+    """sigma starts at round-off (the schedule's y_u is the numpy model's, the FMU's plant
+    steps in C: 1e-5 Pa of 19 MPa), and round-off (1e-9 Pa) is enough for the discrete
     super-twisting (l = -1: K2 sign(sigma)) to chatter: the band is K2 H^2, not 0."""
     s = short("scenario-1-optimal")
     r = simulate(s, fmus=fmu_dir)
     sigma = np.column_stack([r[c] for c in r.table.matching("controller.sigma")])
     K2_H2 = s.controller["K2[1]"] * 1e6  # Pa: K2 [MPa/d^2] times (1 d)^2
-    assert np.all(sigma[0] == 0.0)
+    y_u0 = np.array([r[f"plant.y_u[{i + 1}]"][0] for i in range(5)])
+    assert np.all(np.abs(sigma[0, :5]) <= 1e-11 * y_u0) and sigma[0, 5] == 0.0
     assert np.abs(sigma[:, :5]).max() <= 2 * K2_H2
     assert abs(r.summary["events"] / design.summary["optimum"] - 1) <= 1e-4
 
@@ -63,9 +66,7 @@ def test_on_a_wrong_plant_the_fmus_equal_the_pure_loop_and_the_demand_holds(
     pure = simulate(s, engine="inprocess", set=settings)
     sigma = np.column_stack([fmu[c] for c in fmu.table.matching("controller.sigma")])
     assert np.abs(sigma[1:, :5]).max() > 1e3  # the feedback has something to correct
-    for name in fmu.table.names:
-        a, b = fmu[name], pure[name]
-        assert np.abs(a - b).max() <= 1e-10 * max(np.abs(b).max(), 1e-300), name
+    assert_columns_close(fmu.table.names, fmu.table.rows, pure.table.rows, 1e-10)
     assert fmu.summary["demand_residual_max_relative"] <= 1e-12
     if limit:
         Q = np.column_stack([fmu[c] for c in fmu.table.matching("controller.Q")])

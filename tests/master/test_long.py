@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from cosim import closed_loop
 from cosim.convergence import mesh_convergence
 from cosim.reference import SCENARIO_RTOL, scenario_deviations
 from cosim.scenario import load_scenario
 from cosim.simulation import simulate
+from tests.columns import assert_columns_close
 
 pytestmark = pytest.mark.long
 
@@ -21,8 +21,8 @@ def test_full_scenario_through_the_fmus(name, fmu_dir, tmp_path):
     fmu = simulate(s, fmus=fmu_dir)
     summary, names, a = fmu.summary, fmu.names, fmu.table.rows
     b = simulate(s, engine="inprocess").table.rows
-    scale = np.maximum(np.abs(b).max(axis=0), 1e-300)
-    assert np.max(np.abs(a - b) / scale) <= 1e-10
+    # the FMUs step in C, the in-process loop with numpy: round-off apart, over 31 years
+    assert_columns_close(names, a, b, 1e-9)
     assert summary["steps"] == 11323
     # the regression guard: no theory gives these numbers; `cosim reference --update
     # --scenarios` regenerates them when a change is meant to move them
@@ -55,16 +55,25 @@ def _daily_y_u(scenario, step):
 
 def test_sampled_loop_converges_at_first_order_in_the_step():
     """The zero-order hold makes the sampled loop first order in H: with e(H) = C H^p
-    and the H = 1 h run as the reference, d(H) = C (H^p - (1 h)^p), and the ratio
-    d(1 d) / d(12 h) = (24^p - 1) / (12^p - 1) gives p. p = 1 is the theory; the band
-    +-0.35 allows the pre-asymptotic range of a discontinuous law (measured 0.95 with the
-    spun-up seismicity at the start, 1.29 with R = R*, the default since issue 12)."""
+    and the H = 1 h run as the reference, d(H) = C (H^p - (1 h)^p), fitted in the least
+    squares of log d over H = 2 d, 1 d, 12 h and 6 h, gives p. p = 1 is the theory; the
+    band +-0.35 allows the pre-asymptotic range of a discontinuous law. One pair of step
+    sizes alone is not enough there: from one pair to the next the estimate moved from
+    1.23 to 1.54 to 0.75 (2026-12-22, R = R* at the start, sigma_R(t0) = 0 exactly); the
+    fit over the four gave 1.23."""
+    from scipy.optimize import least_squares
     s = load_scenario("scenario-1").with_options(duration=5 * 365 * 86400.0)
     fine = _daily_y_u(s, 3600.0)
-    ratio = np.abs(_daily_y_u(s, 86400.0) - fine).max() \
-        / np.abs(_daily_y_u(s, 43200.0) - fine).max()
-    p = brentq(lambda p: (24.0**p - 1) / (12.0**p - 1) - ratio, 0.05, 4.0)
-    assert p == pytest.approx(1.0, abs=0.35), (ratio, p)
+    hours = np.array([48.0, 24.0, 12.0, 6.0])
+    d = []
+    for h in hours:
+        y = _daily_y_u(s, 3600.0 * h)
+        n = min(len(y), len(fine))  # a 2-day grid ends on another day
+        d.append(np.abs(y[:n] - fine[:n]).max())
+    fit = least_squares(lambda x: x[0] + np.log(hours ** x[1] - 1) - np.log(d),
+                        [np.log(d[1]), 1.0])
+    p = fit.x[1]
+    assert p == pytest.approx(1.0, abs=0.35), (d, p)
 
 
 def test_closed_loop_mesh_refinement_converges_at_the_p1_rate():

@@ -9,6 +9,7 @@ from fmpy.validation import validate_fmu
 from cosim.fmu_instance import FmuCallError, FmuInstance
 from plant_fmu.fmu import ReservoirPlant
 from plant_fmu.model import ReservoirModel
+from tests.columns import assert_columns_close
 
 DAY = 86400.0
 OUTPUTS = [v.name for v in ReservoirPlant.TABLE.rows if v.causality == "output"]
@@ -66,7 +67,8 @@ def test_fmu_equals_pure_model(plant_fmu_path):
     for H, Q in zip(steps, fluxes):
         model.step(Q, H)
         want.append(model.outputs())
-    np.testing.assert_allclose(got, np.array(want), rtol=1e-12, atol=0)
+    # the FMU steps with its C kernel: the same arithmetic, summed in another order
+    assert_columns_close(OUTPUTS, got, np.array(want), 1e-11)
 
 
 def test_fmu_reports_the_pressure_limits_as_the_pure_model(plant_fmu_path):
@@ -84,7 +86,7 @@ def test_fmu_reports_the_pressure_limits_as_the_pure_model(plant_fmu_path):
         model.step(Q, H)
         want.append(model.outputs())
         assert want[-1][OUTPUTS.index("u_min")] == model.state.u.min()
-    np.testing.assert_allclose(got, np.array(want), rtol=1e-12, atol=0)
+    assert_columns_close(OUTPUTS, got, np.array(want), 1e-11)
     below, above = got[:, OUTPUTS.index("area_below")], got[:, OUTPUTS.index("area_above")]
     assert below.max() > 0 and above.max() > 0
     assert np.all(below + above <= model.disc.area * (1 + 1e-12))
