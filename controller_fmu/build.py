@@ -31,5 +31,9 @@ def build_controller_fmu(out_dir: str | Path, force: bool = False, geometry=None
     def table():
         from .table import controller_table  # needs the geometry: import only to build
         return controller_table(regions)
+
+    def computed():
+        from .table import shipped_weights
+        return shipped_weights(regions)
     return build_if_stale("controller_fmu.fmu", identifier, table, DESCRIPTION,
-                          PACKAGES, out_dir, force, regions.digest, raw)
+                          PACKAGES, out_dir, force, regions.digest, raw, computed)

@@ -22,7 +22,9 @@ scale B0.
 """
 from __future__ import annotations
 
+import json
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -65,6 +67,11 @@ RANGES = {
 }
 
 
+#: the default W the FMU's build computed (:func:`shipped_weights`), beside this module
+#: in an FMU's copy of the package; absent in the installed package
+SHIPPED_WEIGHTS = Path(__file__).with_name("default_weights.json")
+
+
 def default_weights(regions: OutputRegions | None = None) -> np.ndarray:
     """(N_R_MAX, n): the optimised Scenario 1 row, then a zero row (unused by default)."""
     return _default_weights((regions or output_regions()).digest)
@@ -73,11 +80,23 @@ def default_weights(regions: OutputRegions | None = None) -> np.ndarray:
 @lru_cache(maxsize=4)
 def _default_weights(digest: str) -> np.ndarray:
     regions = regions_by_digest(digest)
+    W = np.zeros((N_R_MAX, regions.n))
+    shipped = json.loads(SHIPPED_WEIGHTS.read_text()) if SHIPPED_WEIGHTS.is_file() else {}
+    if digest in shipped:  # an FMU: its build ran the search (half a second) once
+        W[0] = shipped[digest]
+        return W
     plant, gains = PlantParameters(), PaperGains()
     B0 = nominal_B0(regions, gains.beta0_ratio * plant.compressibility, plant.thickness)
-    W = np.zeros((N_R_MAX, regions.n))
     W[0] = optimise_weights(B0, scenario_pattern(1, regions.n)).W[0]
     return W
+
+
+def shipped_weights(regions: OutputRegions) -> dict[str, bytes]:
+    """The file an FMU's build ships as ``controller_fmu/default_weights.json``: the
+    default W row for ``regions``, every float as its exact repr."""
+    row = default_weights(regions)[0].tolist()
+    return {"controller_fmu/default_weights.json":
+            (json.dumps({regions.digest: row}) + "\n").encode()}
 
 
 def inputs_of_region(i: int, m_u: int) -> tuple[str, ...]:

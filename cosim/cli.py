@@ -123,10 +123,12 @@ def cmd_build(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .folder import check_writable, run_into
-    from .observers import ProgressObserver
+    from .output_lock import check_writable
     scenario = load(args)
+    # before the scientific stack is imported: refusing a name takes a moment
     out = check_writable(_out(args, scenario))
+    from .folder import run_into
+    from .observers import ProgressObserver
     every = None
     if args.checkpoint_every:
         from .durations import parse_duration
@@ -238,7 +240,7 @@ def _balance_warning(s: dict) -> None:
 def cmd_optimise(args) -> int:
     from .durations import parse_duration
     from .feedforward import optimal_cache_dir
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .closed_loop import prepare
     from .optimise import check_can_optimise, optimal_operation, report_lines
     scenario = load(args)
@@ -313,7 +315,7 @@ def _needs_dask(command: str) -> None:
 
 def cmd_sweep(args) -> int:
     _needs_dask("sweep")
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .sweep import summarise, sweep
     scenario = load(args)
     if scenario.kind != "closed-loop":
@@ -342,7 +344,7 @@ def cmd_sweep(args) -> int:
 
 def cmd_study(args) -> int:
     _needs_dask("study")
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .study import DEFAULT_LIMITS, rate_limit_study
     scenario = load(args)
     if scenario.kind != "closed-loop":
@@ -376,7 +378,7 @@ def cmd_study(args) -> int:
 
 def cmd_robustness(args) -> int:
     _needs_dask("study robustness")
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .robustness import robustness_study
     scenario = load(args)
     if scenario.kind != "closed-loop" or not scenario.feedforward.on:
@@ -421,7 +423,7 @@ def robustness_lines(st: dict) -> list[str]:
 
 def cmd_frontier(args) -> int:
     _needs_dask("study frontier")
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .frontier import DEFAULT_LIMITS, DEFAULT_PAIRS, frontier_markdown, frontier_study
     names = [tuple(x.split(":", 1)) if ":" in x else (x, x.replace("-optimal", "-feasible"))
              for x in args.scenarios] or list(DEFAULT_PAIRS)
@@ -467,7 +469,7 @@ def _g(value) -> str:
 
 
 def cmd_report(args) -> int:
-    from .folder import check_writable
+    from .output_lock import check_writable
     from .report import report
     out = check_writable(Path(args.out))
     from .fmus import CLOSED_LOOP, locate_fmus
@@ -514,13 +516,17 @@ def cmd_reference(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from .scenario import DEFAULT_SCENARIO, builtin_scenarios, load_scenario
+    import tomllib
+
+    from .scenario import DEFAULT_SCENARIO, builtin_scenarios
     builtins = builtin_scenarios()
     width = max(map(len, builtins))
     for name, path in builtins.items():
-        s = load_scenario(path)
+        # the description alone: loading a scenario meshes its geometry (the shipped
+        # files are checked by the tests), and imports scipy and scikit-fem for it
+        description = tomllib.loads(Path(path).read_text()).get("description", "")
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
-        print(f"{name:{width}s}  {s.description}{mark}")
+        print(f"{name:{width}s}  {description}{mark}")
     return 0
 
 

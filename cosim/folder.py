@@ -18,13 +18,13 @@ elsewhere brings numbers (a scenario, FMU states, rows), never code.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from . import checkpoint, closed_loop, output_lock
+from .output_lock import OutputFolderError, check_writable  # noqa: F401 (their home was here)
 from .checkpoint import RUN, CheckpointError
 from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identity, locate_fmus, source_identity
 from .observers import CsvObserver
@@ -37,28 +37,6 @@ from .table import Table
 #: the summary's entries that tell a resumed run from an uninterrupted one
 RESUME_KEYS = ("resumed_at_step",)
 
-
-class OutputFolderError(ValueError):
-    """An output folder that cannot be written; the message names it."""
-
-
-def check_writable(out: Path, option: str = "--out") -> Path:
-    """Refuse an output folder that cannot be written, or that another command writes,
-    before any simulation: a real write probe, since root ignores permission bits. The
-    folder's lock (:mod:`cosim.output_lock`) is then this process's until it ends."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputFolderError(f"{option} {out}: is a file, not a folder; name a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        output_lock.acquire(out, option)
-        fd, probe = tempfile.mkstemp(prefix=".cosim-write-probe-", dir=out)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise OutputFolderError(f"{option} {out}: cannot write there ({exc.strerror or exc}); "
-                                f"choose another folder") from None
-    return out
 
 
 def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, observers=(),

@@ -18,6 +18,7 @@ network mounts) writers are not serialised, as for the FMU builds.
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -76,3 +77,25 @@ def release(key: tuple[int, int] | None) -> None:
         del _held[key]
         os.close(entry[0])
 
+
+class OutputFolderError(ValueError):
+    """An output folder that cannot be written; the message names it."""
+
+
+def check_writable(out: Path, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot be written, or that another command writes,
+    before any simulation: a real write probe, since root ignores permission bits. The
+    folder's lock (:mod:`cosim.output_lock`) is then this process's until it ends."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputFolderError(f"{option} {out}: is a file, not a folder; name a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        acquire(out, option)
+        fd, probe = tempfile.mkstemp(prefix=".cosim-write-probe-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputFolderError(f"{option} {out}: cannot write there ({exc.strerror or exc}); "
+                                f"choose another folder") from None
+    return out

@@ -12,7 +12,9 @@ Closed loop (section 4.2-4.4):
 History (section 4.1): ``history.png``, the mean pressure, each region's deviation from
 it, the SR and the cumulative events (fig:uvalidation, fig:validation).
 
-Curves are drawn at no more points than the figure has pixels across.
+Curves are drawn at no more points than the figure has pixels across, each column kept
+as its minimum and maximum over every run of rows one pixel column wide (:func:`minmax`):
+plain subsampling hid the chattering band of the super-twisting law and its extremes.
 """
 from __future__ import annotations
 
@@ -42,8 +44,34 @@ def _regions(summary: dict):
     return output_regions(summary["geometry"]) if summary.get("geometry") else output_regions()
 
 
-def _thin(n: int) -> slice:
-    return slice(None, None, max(1, -(-n // MAX_POINTS)))
+def runs(n: int, points: int = MAX_POINTS) -> np.ndarray | None:
+    """The edges of ``points // 2`` runs of consecutive rows out of ``n`` (None: n rows
+    fit as they are)."""
+    if n <= points:
+        return None
+    return np.linspace(0, n, points // 2 + 1).round().astype(np.intp)
+
+
+def minmax(y: np.ndarray, edges: np.ndarray | None) -> np.ndarray:
+    """``y`` as its minimum and maximum over each run between ``edges``, in the order they
+    occur in the run: two points a run, and every extreme of ``y`` among them."""
+    if edges is None:
+        return y
+    starts, ends = edges[:-1], edges[1:]
+    index = np.minimum(starts[:, None] + np.arange((ends - starts).max()), ends[:, None] - 1)
+    rows = y[index]  # a run's last row repeated to the longest run's length
+    low, high = rows.argmin(axis=1), rows.argmax(axis=1)
+    picked = np.arange(len(starts))
+    first = np.where(low <= high, rows[picked, low], rows[picked, high])
+    second = np.where(low <= high, rows[picked, high], rows[picked, low])
+    return np.column_stack([first, second]).ravel()
+
+
+def run_ends(x: np.ndarray, edges: np.ndarray | None) -> np.ndarray:
+    """The abscissa of :func:`minmax`'s points: each run's first and last ``x``."""
+    if edges is None:
+        return x
+    return np.column_stack([x[edges[:-1]], x[edges[1:] - 1]]).ravel()
 
 
 def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
@@ -52,20 +80,18 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = result.summary
-    keep = _thin(len(result.table))
-    data = _View(result.table, keep)
-    year = result.years[keep]
+    data = _View(result.table)
+    year = data.x(result.years)
     name = s.get("scenario", "")
     if s.get("kind") == "history":
         return [_history(out_dir, data, year, name)]
-    base = result.baseline
-    base_keep = _thin(len(base))
-    base_year = year[0] + base["time"][base_keep] / SECONDS_PER_YEAR
+    base = _View(result.baseline)
+    base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
     regions = _regions(s)
     jobs = [lambda: _outputs(out_dir, data, year, name, regions),
             lambda: _wells(out_dir, data, year, name, regions),
             lambda: _error_norm(out_dir, data, year, s),
-            lambda: _events(out_dir, data, year, _View(base, base_keep), base_year, s)]
+            lambda: _events(out_dir, data, year, base, base_year, s)]
     if s.get("kind") == "open-loop":  # no controller, no tracking error
         del jobs[2]
     if processes < 2:
@@ -75,11 +101,23 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
 
 
 class _View:
-    def __init__(self, table, keep: slice):
-        self.table, self.keep = table, keep
+    """A table's columns as drawn (:func:`minmax`); :meth:`full` for a quantity derived
+    from several columns, which is decimated after it is formed."""
+
+    def __init__(self, table):
+        self.table, self.edges = table, runs(len(table))
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self.table[name][self.keep]
+        return minmax(self.table[name], self.edges)
+
+    def full(self, name: str) -> np.ndarray:
+        return self.table[name]
+
+    def drawn(self, y: np.ndarray) -> np.ndarray:
+        return minmax(y, self.edges)
+
+    def x(self, x: np.ndarray) -> np.ndarray:
+        return run_ends(x, self.edges)
 
     def matching(self, prefix: str) -> list[str]:
         return self.table.matching(prefix)
@@ -159,7 +197,8 @@ def _wells(out_dir, data, year, name, regions=None) -> Path:
         D = data[col]
         if np.any(D):
             ax_d.plot(year, D, label=f"demand {col.split('.', 1)[1]}")
-    ax_d.plot(year, Q.sum(axis=1), "k:", lw=0.8, label="sum_j Q_j")
+    total = data.drawn(np.sum([data.full(w) for w in wells], axis=0))
+    ax_d.plot(year, total, "k:", lw=0.8, label="sum_j Q_j")
     ax_d.set_ylabel("rate [m³/s]")
     ax_d.set_xlabel("year")
     ax_d.ticklabel_format(axis="y", useOffset=False)
@@ -170,10 +209,10 @@ def _wells(out_dir, data, year, name, regions=None) -> Path:
 def _error_norm(out_dir, data, year, summary) -> Path:
     plt = _pyplot()
     m_u = len(data.matching("plant.y_u"))
-    e_u = np.column_stack([data[f"plant.y_u[{i + 1}]"] - data[f"controller.r_u[{i + 1}]"]
-                           for i in range(m_u)])
-    sigma_R = data[f"controller.sigma[{m_u + 1}]"]  # the controller's scaled SR error
-    norm = np.sqrt(np.sum(e_u**2, axis=1) + sigma_R**2) / MPA
+    e_u = np.column_stack([data.full(f"plant.y_u[{i + 1}]")
+                           - data.full(f"controller.r_u[{i + 1}]") for i in range(m_u)])
+    sigma_R = data.full(f"controller.sigma[{m_u + 1}]")  # the controller's scaled SR error
+    norm = data.drawn(np.sqrt(np.sum(e_u**2, axis=1) + sigma_R**2) / MPA)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(year, np.maximum(norm, 1e-12))
     ax.set_ylabel("||sigma|| [MPa]")
@@ -186,20 +225,22 @@ def _error_norm(out_dir, data, year, summary) -> Path:
 def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
-    events = data["plant.events"] - data["plant.events"][0]
+    events = data.drawn(data.full("plant.events") - data.full("plant.events")[0])
     how = "open loop" if summary.get("kind") == "open-loop" else "controlled"
     ax.plot(year, events, label=f"{how}, whole reservoir ({summary['events']:.0f})")
-    base = baseline["baseline.events"] - baseline["baseline.events"][0]
+    base = baseline.drawn(baseline.full("baseline.events")
+                          - baseline.full("baseline.events")[0])
     ax.plot(base_year, base, label=f"uncontrolled: historical extraction "
                                    f"({summary['events_uncontrolled']:.0f})")
     R_star = summary["background_rate_events_per_yr"] / SECONDS_PER_YEAR
-    ax.plot(year, R_star * data["time"], "--", label=f"background rate alone, R* t "
+    ax.plot(year, R_star * data.x(data.full("time")), "--", label=f"background rate alone, R* t "
                                                      f"({summary['events_background']:.0f})")
     by_region = summary.get("events_by_region") or {}
     for i, (region, n) in enumerate(by_region.items()):
         col = f"plant.events_region[{i + 1}]"
         if col in data.table.names:
-            ax.plot(year, data[col] - data[col][0], lw=0.8, ls=(0, (4, 1 + i % 3)),
+            ax.plot(year, data.drawn(data.full(col) - data.full(col)[0]), lw=0.8,
+                    ls=(0, (4, 1 + i % 3)),
                     label=f"share of {region} ({n:.1f})")
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_ylabel("cumulative events")
@@ -219,7 +260,8 @@ def _history(out_dir, data, year, name) -> Path:
     ax_u.set_ylabel("mean pressure [MPa]")
     ax_u.set_title(f"{name}: the plant under the historical extraction")
     for i, col in enumerate(data.matching("plant.y_u")):
-        ax_d.plot(year, (data[col] - mean) / 1e3, lw=0.8, label=regions.names[i])
+        deviation = data.drawn(data.full(col) - data.full("plant.u_mean"))
+        ax_d.plot(year, deviation / 1e3, lw=0.8, label=regions.names[i])
     ax_d.set_ylabel("region - mean [kPa]")
     ax_d.legend(ncol=5, fontsize=7, loc="upper right")
     ax_r.plot(year, data["plant.R_mean"] * SECONDS_PER_YEAR, label="reservoir mean")
@@ -228,7 +270,8 @@ def _history(out_dir, data, year, name) -> Path:
     ax_r.set_ylabel("seismicity rate [events/yr]")
     ax_r.legend()
     # the catalogue (and the seismicity clock, R = R*) starts in December 1991: count
-    # from there, against the observed total, as the paper's fig:validation does
+    # from there, against the observed total, as the paper's fig:validation does (time
+    # and the events only grow: their runs' extremes are the runs' ends)
     t = data["time"]
     start = int(np.searchsorted(t, WINDOW[0]))
     if start < len(t):

@@ -236,8 +236,9 @@ def _keep(name: str, code: set[str]) -> bool:
 
 def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], out_dir: Path,
               model_description: bytes, print_: str, geometry_digest: str,
-              geometry_raw: bytes | None = None) -> Path:
-    """Write ``out_dir/<model_identifier>.fmu``; ``print_`` is the build fingerprint."""
+              geometry_raw: bytes | None = None, computed: dict | None = None) -> Path:
+    """Write ``out_dir/<model_identifier>.fmu``; ``print_`` is the build fingerprint;
+    ``computed``: {path in a package: bytes} to ship with the packages."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{model_identifier}.fmu"
@@ -274,10 +275,12 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
                     for path in layer:  # the layer as the FMU's binary, pythonfmu's beside it
                         dst.write(path, f"binaries/linux64/{path.name}")
                     continue
-                dst.writestr(*private.entry(name, src.read(name)))
-            dst.writestr(*private.entry("resources/pythonfmu/__init__.py",
-                                        PYTHONFMU_INIT.encode()))
-            dst.writestr(*private.package())
+                private.write(dst, *private.entry(name, src.read(name)))
+            private.write(dst, *private.entry("resources/pythonfmu/__init__.py",
+                                              PYTHONFMU_INIT.encode()))
+            private.write(dst, *private.package())
+            for name, data in (computed or {}).items():
+                private.write(dst, *private.entry(f"resources/{name}", data))
             dst.writestr(PYTHON_CONFIG_ENTRY, python_config(sys.executable))
             dst.writestr("modelDescription.xml", model_description)
             dst.writestr(FINGERPRINT_ENTRY, print_ + "\n")
@@ -286,6 +289,17 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
                 dst.writestr(GEOMETRY_FILE_ENTRY, geometry_raw)
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
+
+
+def _compiled(entry: str, source: bytes) -> tuple[str, bytes]:
+    """The ``__pycache__`` entry of a shipped module, compiled for this Python (the one
+    the FMU is built for): an FMU is extracted afresh for every run, so without it every
+    run compiled the FMU's modules again (0.18 s of a 2.5 s ``cosim run``, measured
+    2026-12-22). Checked against the source's hash, not its time, which extraction sets."""
+    from importlib.util import cache_from_source, source_hash
+    code = compile(source, entry, "exec", dont_inherit=True)
+    from importlib._bootstrap_external import _code_to_hash_pyc
+    return cache_from_source(entry), bytes(_code_to_hash_pyc(code, source_hash(source), True))
 
 
 class _Private:
@@ -304,6 +318,12 @@ class _Private:
         if (moved or name == self.script) and name.endswith(".py"):
             data = rewrite_imports(data.decode("utf-8"), self.packages, self.name).encode()
         return name, data
+
+    def write(self, archive: zipfile.ZipFile, name: str, data: bytes) -> None:
+        """``name`` into the FMU, with its bytecode if it is one of the private modules."""
+        archive.writestr(name, data)
+        if name.startswith(f"resources/{self.name}/") and name.endswith(".py"):
+            archive.writestr(*_compiled(name, data))
 
     def package(self) -> tuple[str, bytes]:
         return (f"resources/{self.name}/__init__.py",
@@ -370,12 +390,15 @@ def retarget(fmu: str | Path, python: str | Path) -> Path:
 
 def build_if_stale(facade_module: str, model_identifier: str, table_factory, description: str,
                    packages: list[Path], out_dir: str | Path, force: bool = False,
-                   geometry_digest: str = "", geometry_raw: bytes | None = None) -> Path:
+                   geometry_digest: str = "", geometry_raw: bytes | None = None,
+                   computed=None) -> Path:
     """``out_dir/<model_identifier>.fmu``, rebuilt only when its sources changed.
 
     ``table_factory()`` gives the variable table; it is called only when building.
     ``geometry_raw``: the bytes of a geometry file other than the installed one, which
-    the FMU then carries (its script and ``resources/geometry.toml``)."""
+    the FMU then carries (its script and ``resources/geometry.toml``). ``computed()``:
+    {path in a package: bytes}, files the build computes from the sources and ships in
+    the packages (so that the FMU need not compute them again at each instantiation)."""
     target = Path(out_dir) / f"{model_identifier}.fmu"
     print_ = fingerprint(packages, extra=model_identifier + (
         "" if geometry_raw is None else ":" + geometry_digest))
@@ -390,7 +413,8 @@ def build_if_stale(facade_module: str, model_identifier: str, table_factory, des
                                 generation_tool=f"induced-seismicity toolkit (pythonfmu "
                                                 f"{pythonfmu.__version__} + fmi_facade)")
         return build_fmu(facade_module, model_identifier, packages, Path(out_dir), xml,
-                         print_, geometry_digest, geometry_raw)
+                         print_, geometry_digest, geometry_raw,
+                         computed() if computed else {})
 
 
 @contextmanager
