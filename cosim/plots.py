@@ -123,9 +123,20 @@ class _View:
         return self.table.matching(prefix)
 
 
+#: the margins around the axes [in]: room for the tick labels and the axis label on the
+#: left, the year axis below, a title above. Fixed, not tight_layout's, which draws the
+#: whole figure once more to measure it (a third of a figure's time, measured here)
+MARGINS_IN = dict(left=0.85, right=0.2, bottom=0.55, top=0.35)
+
+
 def _save(fig, path: Path) -> Path:
     """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file."""
-    fig.tight_layout()
+    w, h = fig.get_size_inches()
+    m = MARGINS_IN
+    # the panels share the year axis: between them only the upper panel's legend, none
+    # of its tick labels
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w,
+                        bottom=m["bottom"] / h, top=1 - m["top"] / h, hspace=0.08)
     try:
         with replacing(path, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=120)
