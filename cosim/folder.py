@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from . import checkpoint, closed_loop, output_lock
-from .output_lock import OutputFolderError, check_writable  # noqa: F401 (their home was here)
 from .checkpoint import RUN, CheckpointError
 from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identity, locate_fmus, source_identity
 from .observers import CsvObserver
