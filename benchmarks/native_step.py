@@ -13,7 +13,9 @@ the commit before them, every ratio from this one run on this machine.
    worktree and installed in its own virtual environment, FMUs built by each), and the
    in-process numpy loop of this tree; interleaved, medians, us a step.
 3. The same loop in a C host (benchmarks/c_host_loop.c, as a co-simulation tool runs
-   it) with this tree's FMUs and with the other commit's, side by side.
+   it) with this tree's FMUs and with the other commit's, side by side; the difference
+   between part 2's loop and this one is what the Python master itself costs a step
+   (fmpy's ctypes calls, our master, the recorder and the metrics).
 """
 from __future__ import annotations
 
@@ -222,6 +224,9 @@ def main(argv=None) -> None:
                   f"us/step CPU")
             print(f"   this tree: {wall['this']:7.1f} us/step wall, {cpu['this']:7.1f} us/step "
                   f"CPU   ratio {cpu['this'] / cpu['other']:.3f}")
+            print(f"   the Python master's share of a step (the loop through the FMUs above, "
+                  f"less this C host's): {us['this fmu'] - wall['this']:.1f} us "
+                  f"(issue 25 measured 21 us with an empty doStep)")
             print(f"   y_R at the end: {y_R['this']:.15g} (this), {y_R['other']:.15g} "
                   f"(other), relative difference "
                   f"{abs(y_R['this'] - y_R['other']) / abs(y_R['other']):.1e}")
