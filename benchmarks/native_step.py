@@ -20,7 +20,6 @@ the commit before them, every ratio from this one run on this machine.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import statistics
@@ -68,16 +67,12 @@ def kernels_alone(rounds: int, repeat: int) -> None:
     from controller_fmu.configure import build_law, default_parameters
     from controller_fmu.kernel import ControllerKernel
     from controller_fmu.law import SampledSuperTwisting
-    from fmi_facade import kernels
-    from fmi_facade.native import kernel_library
+    from fmi_facade.native import kernel_steps
     from plant_fmu.kernel import PlantKernel
     from plant_fmu.model import ReservoirModel
 
     with tempfile.TemporaryDirectory() as tmp:
-        lib = ctypes.CDLL(str(kernel_library(Path(tmp))))
-    step = {name: kernels.step_function(ctypes.cast(getattr(lib, f"cosim_{name}_step"),
-                                                    ctypes.c_void_p).value)
-            for name in ("plant", "controller")}
+        step = kernel_steps(Path(tmp))
     model = ReservoirModel()
     kernel = PlantKernel.standalone(model, step["plant"])
     Q = np.random.default_rng(0).normal(0, 5, model.n_wells)

@@ -96,11 +96,11 @@ class SuperTwistingController(TableSlave):
         step = self.kernel_step("controller_step")
         kernel = None
         if step is not None and supported(law):
-            every, g = np.arange(len(self.values)), self._groups
-            vrs = {"inputs": every[self._input_vrs], "y": every[self._measured],
-                   "r": every[self._references], "D": every[self._D_used],
+            at, g = self.references, self._groups
+            vrs = {"inputs": at(self._input_vrs), "y": at(self._measured),
+                   "r": at(self._references), "D": at(self._D_used),
                    "Q_ff": g["Q_ff"], "Q": g["Q"], "sigma": g["sigma"], "nu": g["nu"],
-                   "residual": every[self._residual_used], "limit": [self._limit_vr]}
+                   "residual": at(self._residual_used), "limit": [self._limit_vr]}
             kernel = ControllerKernel(law, self.values, vrs, step)
             kernel.set_scale(self._gamma10, self._R0star)
         self.offer_kernel(kernels.CONTROLLER, kernel)

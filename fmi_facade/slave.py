@@ -213,6 +213,12 @@ class TableSlave(Fmi2Slave):
         from . import kernels
         return kernels.step_function(getattr(self._outcome, name)) if self._outcome else None
 
+    def references(self, index) -> np.ndarray:
+        """The value references an index into ``self.values`` selects (a slice or an
+        index array, as :meth:`VariableTable.index_of` gives), as an array: what a
+        kernel's struct points at."""
+        return np.arange(len(self.values))[index]
+
     def offer_kernel(self, kind: int, kernel) -> None:
         """Let the layer's fmi2DoStep run ``kernel`` (a PlantKernel or ControllerKernel;
         None: no kernel) without Python. Called after every rebuild: the struct it points

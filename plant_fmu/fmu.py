@@ -202,9 +202,9 @@ class ReservoirPlant(TableSlave):
         if self.model is None or self.model.params != params:
             self.model = ReservoirModel(params, self.GEOMETRY)
             step = self.kernel_step("plant_step")
-            every = np.arange(len(self.values))
             kernel = None if step is None else PlantKernel(
-                self.model, self.values, every[self._q_vrs], every[self._out_vrs], step)
+                self.model, self.values, self.references(self._q_vrs),
+                self.references(self._out_vrs), step)
             self.offer_kernel(kernels.PLANT, kernel)
             self._initial_state_from_resources()
 

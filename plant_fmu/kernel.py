@@ -29,7 +29,7 @@ class PlantKernel:
         n_out = model.limits_index + len(LIMIT_OUTPUTS)
         assert len(q_vr) == n_wells and len(out_vr) == n_out
         self.u, self.R, self.counted = np.empty(n), np.empty(n), np.zeros(n_counted)
-        self._work = np.empty(7 * n + n_counted + n_out + n_wells)
+        self._work = np.empty(6 * n + n_counted + n_out + n_wells)
         k = self.struct = kernels.PlantStruct()
         k.n_nodes, k.n_wells, k.m_u, k.n_counted = n, n_wells, model.m_u, n_counted
         k.n_triangles = model._triangles.shape[1]

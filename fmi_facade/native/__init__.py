@@ -103,6 +103,18 @@ python = {python or ""}
 """
 
 
+def kernel_steps(folder: Path, extra=()) -> dict:
+    """{"plant": step, "controller": step}: the kernels of :func:`kernel_library` as ctypes
+    functions (:func:`fmi_facade.kernels.step_function`)."""
+    import ctypes
+
+    from ..kernels import step_function
+    lib = ctypes.CDLL(str(kernel_library(folder, extra)))
+    return {name: step_function(ctypes.cast(getattr(lib, f"cosim_{name}_step"),
+                                            ctypes.c_void_p).value)
+            for name in ("plant", "controller")}
+
+
 def kernel_library(folder: Path, extra=()) -> Path:
     """The kernels alone as ``folder/kernels.so``, compiled as in the layer (``extra``:
     more flags): for the tests that run them against the numpy model without an FMU."""

@@ -24,14 +24,20 @@ static double spow(double x, double p)
     return copysign(y, x);
 }
 
+/* a . x over n entries, summed in order */
+static double dot(const double *a, const double *x, int64_t n)
+{
+    double s = 0.0;
+    for (int64_t j = 0; j < n; j++)
+        s += a[j] * x[j];
+    return s;
+}
+
+/* y = A x, A row-major (rows, cols) */
 static void matvec(const double *A, int64_t rows, int64_t cols, const double *x, double *y)
 {
-    for (int64_t i = 0; i < rows; i++) {
-        double s = 0.0;
-        for (int64_t j = 0; j < cols; j++)
-            s += A[i * cols + j] * x[j];
-        y[i] = s;
-    }
+    for (int64_t i = 0; i < rows; i++)
+        y[i] = dot(A + i * cols, x, cols);
 }
 
 /* law.SuperTwistingLaw.unconstrained into Q; tmp holds n_r values */
@@ -48,19 +54,11 @@ static void unconstrained(const struct controller_kernel *k, const double *sigma
     if (ff) {
         for (int64_t j = 0; j < k->n; j++)
             Q[j] += ff[j];
-        for (int64_t r = 0; r < k->n_r; r++) {
-            double s = 0.0;
-            for (int64_t j = 0; j < k->n; j++)
-                s += k->W[r * k->n + j] * ff[j];
-            tmp[r] = D[r] - s;
-        }
-    }
-    for (int64_t j = 0; j < k->n; j++) {
-        double s = 0.0;
         for (int64_t r = 0; r < k->n_r; r++)
-            s += k->W_pinv[j * k->n_r + r] * tmp[r];
-        Q[j] += s;
+            tmp[r] = D[r] - dot(k->W + r * k->n, ff, k->n);
     }
+    for (int64_t j = 0; j < k->n; j++)
+        Q[j] += dot(k->W_pinv + j * k->n_r, tmp, k->n_r);
 }
 
 /* saturation.excess */
@@ -217,12 +215,8 @@ int cosim_controller_step(struct controller_kernel *k, double h)
         v[k->sigma_vr[i]] = sigma[i];
         v[k->nu_vr[i]] = nu[i];
     }
-    for (int64_t r = 0; r < n_r; r++) {
-        double s = 0.0;
-        for (int64_t j = 0; j < n; j++)
-            s += k->W[r * n + j] * Q[j];
-        v[k->residual_vr[r]] = s - D[r];
-    }
+    for (int64_t r = 0; r < n_r; r++)
+        v[k->residual_vr[r]] = dot(k->W + r * n, Q, n) - D[r];
     v[k->limit_vr[0]] = active ? 1.0 : 0.0;
     k->steps++;
     return KERNEL_OK;

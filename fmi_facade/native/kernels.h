@@ -46,7 +46,7 @@ struct plant_kernel {
     double *values;
     const int64_t *q_vr, *out_vr;
     double *u, *R, *counted; /* the state, written in place on commit */
-    double *work; /* 7 n_nodes + n_counted + the outputs + n_wells */
+    double *work; /* 6 n_nodes + n_counted + the outputs + n_wells */
 };
 
 struct controller_kernel {

@@ -25,16 +25,7 @@
 
 #define LARGE_G 30.0 /* plant_fmu.seismicity.LARGE_G */
 
-static void csr_times(const struct csr *A, const double *x, double *y)
-{
-    for (int64_t i = 0; i < A->n_rows; i++) {
-        double s = 0.0;
-        for (int64_t p = A->ptr[i]; p < A->ptr[i + 1]; p++)
-            s += A->val[p] * x[A->ind[p]];
-        y[i] = s;
-    }
-}
-
+/* row i of A times x, summed in index order (as scipy's CSR product sums it) */
 static double row_dot(const struct csr *A, int64_t i, const double *x)
 {
     double s = 0.0;
@@ -121,12 +112,11 @@ static double area_below(const struct plant_kernel *k, const double *u, double s
 
 /* u_next = A^-1 (M u + forcing) with the factors: y = Pr b, L U w = y, u_next = Pc w */
 static void diffusion_step(const struct plant_kernel *k, const double *u, const double *forcing,
-                           double *rhs, double *y, double *u_next)
+                           double *y, double *u_next)
 {
     const int64_t N = k->n_nodes;
-    csr_times(&k->M, u, rhs);
     for (int64_t i = 0; i < N; i++)
-        y[k->perm_r[i]] = rhs[i] + forcing[i];
+        y[k->perm_r[i]] = row_dot(&k->M, i, u) + forcing[i];
     for (int64_t i = 0; i < N; i++) {
         double s = y[i];
         for (int64_t p = k->L.ptr[i]; p < k->L.ptr[i + 1]; p++)
@@ -176,7 +166,7 @@ int cosim_plant_step(struct plant_kernel *k, double h)
 {
     const int64_t N = k->n_nodes, n_counted = k->n_counted;
     const int64_t n_out = k->m_u + 3 + n_counted + 4;
-    double *ua = k->work, *ub = ua + N, *rhs = ub + N, *y = rhs + N, *integral = y + N,
+    double *ua = k->work, *ub = ua + N, *y = ub + N, *integral = y + N,
            *R_new = integral + N, *forcing = R_new + N, *counted = forcing + N,
            *out = counted + n_counted, *Q = out + n_out;
     if (h == 0.0) {
@@ -193,16 +183,13 @@ int cosim_plant_step(struct plant_kernel *k, double h)
             return KERNEL_BAD_INPUT;
     }
     for (int64_t i = 0; i < N; i++) {
-        double s = 0.0;
-        for (int64_t p = k->S.ptr[i]; p < k->S.ptr[i + 1]; p++)
-            s += k->S.val[p] * Q[k->S.ind[p]];
-        forcing[i] = k->dt * s;
+        forcing[i] = k->dt * row_dot(&k->S, i, Q);
         integral[i] = 0.0;
     }
     const double *u = k->u, *R = k->R;
     double *u_next = ua;
     for (int64_t step = 0; step < k->n_substeps; step++) {
-        diffusion_step(k, u, forcing, rhs, y, u_next);
+        diffusion_step(k, u, forcing, y, u_next);
         for (int64_t i = 0; i < N; i++) {
             double minus_g = (u_next[i] - u[i]) * k->gamma1[i];
             minus_g -= k->drive_dt;

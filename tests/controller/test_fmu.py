@@ -114,6 +114,13 @@ def fmu_run(inst, steps, start=0, stop_early=None):
     return out
 
 
+def assert_same_runs(a, b):
+    """Two runs of :func:`fmu_run`, output by output, bit for bit."""
+    for x, y in zip(a, b):
+        for key in x:
+            assert np.array_equal(x[key], y[key])
+
+
 W2 = optimise_weights(nominal_B0(REGIONS, SI["beta0"], PLANT.thickness),
                       scenario_pattern(2, 29), starts=4).W
 
@@ -270,9 +277,7 @@ def test_get_set_state_reproduces_a_run_bitwise(fmu):
     again = fmu_run(inst, 20, start=11)
     inst.f.freeFMUstate(state)
     inst.close()
-    for a, b in zip(first, again):
-        for key in a:
-            assert np.array_equal(a[key], b[key])
+    assert_same_runs(first, again)
 
 
 def test_serialized_state_restores_in_a_new_instance_bitwise(fmu):
@@ -292,9 +297,7 @@ def test_serialized_state_restores_in_a_new_instance_bitwise(fmu):
     again = fmu_run(other, 20, start=11)
     other.close()
     assert bytes(blob[:8]) == b"ISCSTATE"  # the shared pickle-free format
-    for a, b in zip(first, again):
-        for key in a:
-            assert np.array_equal(a[key], b[key])
+    assert_same_runs(first, again)
 
 
 # ----- refusals -----------------------------------------------------------------------------
@@ -311,10 +314,7 @@ def test_non_finite_input_is_discarded_with_state_untouched(fmu, bad, capfd):
         inst.f.doStep(currentCommunicationPoint=5 * H, communicationStepSize=H)
     assert err.value.status == DISCARD
     assert "y_u[2]" in capfd.readouterr().out
-    a, b = fmu_run(inst, 8, start=6), fmu_run(reference, 8, start=6)
-    for x, y in zip(a, b):
-        for key in x:
-            assert np.array_equal(x[key], y[key])
+    assert_same_runs(fmu_run(inst, 8, start=6), fmu_run(reference, 8, start=6))
     inst.close()
     reference.close()
 
@@ -332,10 +332,7 @@ def test_non_finite_command_from_finite_inputs_is_an_error(fmu, capfd):
         inst.f.doStep(currentCommunicationPoint=3 * H, communicationStepSize=H)
     assert err.value.status == ERROR
     assert "would not be finite" in capfd.readouterr().out
-    a, b = fmu_run(inst, 6, start=4), fmu_run(reference, 6, start=4)
-    for x, y in zip(a, b):
-        for key in x:
-            assert np.array_equal(x[key], y[key])
+    assert_same_runs(fmu_run(inst, 6, start=4), fmu_run(reference, 6, start=4))
     inst.close()
     reference.close()
 

@@ -2,18 +2,12 @@
 that run them against the numpy model without an FMU."""
 from __future__ import annotations
 
-import ctypes
-
 import pytest
 
-from fmi_facade import kernels
-from fmi_facade.native import kernel_library
+from fmi_facade.native import kernel_steps as compiled_steps
 
 
 @pytest.fixture(scope="session")
 def kernel_steps(tmp_path_factory):
     """{"plant": step, "controller": step}: the kernels' steps as ctypes functions."""
-    lib = ctypes.CDLL(str(kernel_library(tmp_path_factory.mktemp("kernels"))))
-    return {name: kernels.step_function(ctypes.cast(getattr(lib, f"cosim_{name}_step"),
-                                                    ctypes.c_void_p).value)
-            for name in ("plant", "controller")}
+    return compiled_steps(tmp_path_factory.mktemp("kernels"))
