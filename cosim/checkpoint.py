@@ -35,6 +35,7 @@ from fmi_facade import state_blob
 
 from .files import atomic_write, open_existing, partial_pattern
 from .observers import CsvObserver, Observer, RunInfo
+from .table import rounded
 from .write_errors import naming
 
 CHECKPOINT, RUN = "checkpoint.bin", "run.json"
@@ -231,13 +232,13 @@ def verified(out_dir: Path, run: dict, n_steps: int, step: float,
 
 
 def _is_row(line: bytes, row) -> bool:
-    """Whether a results line holds exactly ``row``'s numbers (repr reads back exactly)."""
+    """Whether a results line holds ``row``'s numbers as the results file writes them."""
     try:
         values = np.array([float(x) for x in line.split(b",")])
     except ValueError:
         return False
     return row is not None and values.shape == np.shape(row) and \
-        np.array_equal(values, row, equal_nan=True)
+        np.array_equal(values, rounded(row), equal_nan=True)
 
 
 class Checkpointer(Observer):

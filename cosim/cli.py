@@ -127,7 +127,18 @@ def cmd_run(args) -> int:
     scenario = load(args)
     # before the scientific stack is imported: refusing a name takes a moment
     out = check_writable(_out(args, scenario))
-    from .folder import run_into
+    from .figure_workers import FigureWorkers
+    from .folder import run_into  # the scientific stack: the figure workers inherit it
+    with FigureWorkers(enabled=not args.no_plots) as figures:  # warm while the run steps
+        result = _run(args, scenario, out, run_into)
+        _report(result.summary)
+        if not args.no_plots:
+            figures.draw(result, out)
+    print(f"results in {out}/")
+    return 0
+
+
+def _run(args, scenario, out: Path, run_into):
     from .observers import ProgressObserver
     every = None
     if args.checkpoint_every:
@@ -150,8 +161,7 @@ def cmd_run(args) -> int:
             print(f"warning: the spin-up cache was not kept ({cache.failure}); the next run "
                   f"spins up again (XDG_CACHE_HOME moves the cache, --no-cache skips it)",
                   file=sys.stderr)
-    _report(result.summary)
-    return _plots(args, result, out)
+    return result
 
 
 def cmd_resume(args) -> int:

@@ -7,6 +7,8 @@ get or set in the stepping loop costs one FMI call and no Python list building.
 """
 from __future__ import annotations
 
+import ctypes
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +65,11 @@ class RealGroup:
         if values is not None:
             self.array[:] = values
         self._set(self.vrs, self.n, self.buffer)
+
+    def bound(self, function: str):
+        """The raw fmi2GetReal or fmi2SetReal of this group with every argument bound:
+        a call takes none and returns the status, unchecked (the master's loop checks)."""
+        return self.instance.bound(function, self.vrs, ctypes.c_size_t(self.n), self.buffer)
 
 
 class FmuInstance:
@@ -123,6 +130,20 @@ class FmuInstance:
             if status > 1 or len(messages) != before:
                 self._check(function, status, before)
         return call
+
+    def bound(self, function: str, *args):
+        """The raw ctypes fmi2 function with this instance's component and ``args``
+        bound: the unchecked call the master's loop makes (:class:`cosim.master._Stepper`).
+        With every argument a ctypes object already (the groups' arrays, a size_t), the
+        call goes through a prototype without argtypes: ctypes then converts nothing,
+        0.39 against 0.83 us a call here. Otherwise (fmi2DoStep's time and step, Python
+        floats) through fmpy's, which converts them."""
+        raw = compat.raw_function(self.fmu, function)
+        component = ctypes.c_void_p(self.fmu.component)
+        if args and all(isinstance(a, ctypes._SimpleCData | ctypes.Array) for a in args):
+            unconverted = ctypes.cast(raw, ctypes.CFUNCTYPE(ctypes.c_int))
+            return partial(unconverted, component, *args)
+        return partial(raw, component, *args)
 
     def _check(self, what: str, status: int, before: int) -> None:
         errors = [m for m in self.messages[before:] if m.startswith(("[Error]", "[Fatal]"))]

@@ -31,7 +31,7 @@ from .result import Result
 from .scenario import Scenario, ScenarioError, scenario_from_json
 from .scenario import _check_run_fields as check_run_fields
 from .simulation import Resume, run_closed_loop, simulate
-from .table import Table
+from .table import Table, rounded
 
 #: the summary's entries that tell a resumed run from an uninterrupted one
 RESUME_KEYS = ("resumed_at_step",)
@@ -172,7 +172,7 @@ def _complete(csv: CsvObserver, scenario: Scenario, result: Result) -> Table:
     n = scenario.n_steps
     rows = n // scenario.record_every + 1 + (1 if n % scenario.record_every else 0)
     if table.names != result.table.names or len(table) != rows or \
-            not np.array_equal(table.rows[-1], result.table.rows[-1], equal_nan=True):
+            not np.array_equal(table.rows[-1], rounded(result.table.rows[-1]), equal_nan=True):
         raise CheckpointError(f"{path}: not the whole run ({len(table)} of {rows} rows); "
                               f"not renamed to results.csv")
     return table

@@ -69,6 +69,66 @@ class _Port:
     def push(self) -> None:
         self.inputs.set()
 
+    def stepper(self, gauss_seidel: bool) -> "_Stepper":
+        return _Stepper(self, gauss_seidel)
+
+
+class _Stepper:
+    """One instance's share of a step as one call, its FMI functions bound to their
+    arguments beforehand (the ctypes arrays of its groups): what the loop pays a step
+    besides the FMUs' own work is a Python call an instance and the FMI calls. Each call
+    is checked as :meth:`FmuInstance.fast` checks it (a status worse than Warning, or an
+    error logged under OK)."""
+
+    __slots__ = ("port", "sources", "external", "array", "set", "do_step", "get",
+                 "messages", "instance", "gauss_seidel")
+
+    def __init__(self, port: _Port, gauss_seidel: bool):
+        self.port, self.instance = port, port.instance
+        self.sources, self.external = port.sources, port.external
+        self.array = port.inputs.array if port.inputs is not None else None
+        self.set = port.inputs.bound("fmi2SetReal") if port.inputs is not None else None
+        self.get = port.outputs.bound("fmi2GetReal")
+        self.do_step = self.instance.bound("fmi2DoStep")
+        self.messages = self.instance.messages
+        self.gauss_seidel = gauss_seidel
+
+    def _checked(self, what: str, status: int, before: int) -> None:
+        if status > 1 or len(self.messages) != before:
+            self.instance._check(what, status, before)
+
+    def push(self, ext) -> None:
+        a, messages = self.array, self.messages
+        for dst, src, idx in self.sources:
+            a[dst] = src[idx]
+        if self.external is not None:
+            a[self.external[0]] = ext[self.external[1]]
+        before = len(messages)
+        status = self.set()
+        if status > 1 or len(messages) != before:
+            self._checked("fmi2SetReal", status, before)
+
+    def step(self, t: float, h: float) -> None:
+        messages = self.messages
+        before = len(messages)
+        status = self.do_step(t, h, 1)  # noSetFMUStatePriorToCurrentPoint = fmi2True
+        if status > 1 or len(messages) != before:
+            self._checked("fmi2DoStep", status, before)
+
+    def pull(self) -> None:
+        messages = self.messages
+        before = len(messages)
+        status = self.get()
+        if status > 1 or len(messages) != before:
+            self._checked("fmi2GetReal", status, before)
+
+    def __call__(self, t: float, h: float, ext) -> None:
+        """Gauss-Seidel: inputs, step, outputs."""
+        if self.array is not None:
+            self.push(ext)
+        self.step(t, h)
+        self.pull()
+
 
 class Master:
     """``instances`` in stepping order; ``external`` the inputs the scenario feeds."""
@@ -183,41 +243,40 @@ class Master:
             slices.append(slice(start, start + p.outputs.n))
             start += p.outputs.n
         ext_slice = slice(start, start + external.shape[1]) if self.record_external else None
-        arrays = [p.outputs.array for p in ports]
-        times, offsets, steps = grid.lists()
+        arrays = list(zip(slices, [p.outputs.array for p in ports]))
+        times, _, steps = grid.lists()
+        dispatch.known = [(0, np.asarray(grid.offsets, float))]
+        if ext_slice is not None:
+            dispatch.known.append((ext_slice, external))
 
         def record(k: int) -> None:
-            row = dispatch.row()
-            row[0] = offsets[k]
-            for s, a in zip(slices, arrays):
+            row = dispatch.row(k)
+            for s, a in arrays:
                 row[s] = a
-            if ext_slice is not None:
-                row[ext_slice] = external[k]
             dispatch.emit(k, times[k], self)
 
         if first == 0:
             record(0)
-        jacobi = self.ordering == "jacobi"
-        for k in range(first, grid.n):
-            t, h = times[k], steps[k]
-            ext = external[k + 1]
-            if jacobi:
-                for p in ports:
-                    if p.inputs is not None:
-                        p.fill(ext)
-                        p.push()
-                for p in ports:
-                    p.instance.step(t, h)
-                for p in ports:
-                    p.outputs.get()
-            else:
-                for p in ports:
-                    if p.inputs is not None:
-                        p.fill(ext)
-                        p.push()
-                    p.instance.step(t, h)
-                    p.outputs.get()
-            record(k + 1)
+        steppers = [p.stepper(self.ordering == "gauss-seidel") for p in ports]
+        if self.ordering == "jacobi":
+            for k in range(first, grid.n):
+                t, h = times[k], steps[k]
+                ext = external[k + 1]
+                for s in steppers:
+                    if s.array is not None:
+                        s.push(ext)
+                for s in steppers:
+                    s.step(t, h)
+                for s in steppers:
+                    s.pull()
+                record(k + 1)
+        else:
+            for k in range(first, grid.n):
+                t, h = times[k], steps[k]
+                ext = external[k + 1]
+                for s in steppers:
+                    s(t, h, ext)
+                record(k + 1)
 
 
 class Grid:

@@ -79,6 +79,9 @@ class Dispatch:
         self.steppers, self.blockers, self.states = [], [], []
         self.fill = 0
         self.k0 = run.first
+        #: (column index, values by k): columns known before the run (time, the external
+        #: inputs), written a block of rows at a time instead of at every row
+        self.known: list[tuple[slice | int, np.ndarray]] = []
 
     def start(self) -> None:
         """on_start for every observer; what each then wants (it may set state_every)."""
@@ -90,8 +93,14 @@ class Dispatch:
         if self.blockers:
             self.buffer = np.empty((self.chunk, len(self.run.columns)))
 
-    def row(self) -> np.ndarray:
-        """The next row to fill in place."""
+    def row(self, k: int | None = None) -> np.ndarray:
+        """The next row to fill in place, that of point ``k``: its :attr:`known` columns
+        are filled already."""
+        if self.fill == 0 and self.known and k is not None:
+            n = len(self.buffer)
+            for column, values in self.known:
+                part = values[k:k + n]
+                self.buffer[:len(part), column] = part
         return self.buffer[self.fill]
 
     def emit(self, k: int, t: float, master=None) -> None:

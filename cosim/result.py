@@ -21,7 +21,7 @@ from reservoir.units import SECONDS_PER_YEAR
 
 from .files import atomic_write
 from .scenario import Scenario
-from .table import Table
+from .table import RESULT_DIGITS, Table
 from .write_errors import naming
 
 
@@ -58,14 +58,15 @@ class Result:
         return plot_result(self, Path(out_dir), processes)
 
     def save(self, out_dir: Path, results: bool = True) -> Path:
-        """Write ``results.csv`` (unless ``results`` is False, e.g. when an observer
-        already streamed it), ``baseline.csv`` and ``summary.json``."""
+        """Write ``results.csv`` (to 12 significant digits; not if ``results`` is False,
+        e.g. when an observer already streamed it), ``baseline.csv`` (exact: a resumed
+        run reads it back) and ``summary.json``."""
         out_dir = Path(out_dir)
         with naming(out_dir):
             out_dir.mkdir(parents=True, exist_ok=True)
         if results:
             with naming(out_dir / "results.csv"):
-                self.table.to_csv(out_dir / "results.csv")
+                self.table.to_csv(out_dir / "results.csv", RESULT_DIGITS)
         if self.baseline is not None:
             with naming(out_dir / "baseline.csv"):
                 self.baseline.to_csv(out_dir / "baseline.csv")

@@ -1,8 +1,9 @@
 """results.csv's rows formatted on the other core.
 
-Each number of a results file is written with ``repr`` (the shortest text that reads back
-to the same double), about a microsecond a number here: a 31-year run at H = 1 day has
-1.1 M of them and took as long to format as the closed loop took to run. Where the
+Each number of a results file is written to 12 significant digits
+(:data:`cosim.table.RESULT_DIGITS`), one format operation a block, 0.2 us a number here
+(``repr`` took 0.4-0.8): a 31-year run at H = 1 day has 0.76 M of them, which took as
+long to format as the closed loop took to run. Where the
 system can fork (Linux), :class:`ForkedWriter` hands the raw float64 rows through a pipe
 (8 bytes a number, milliseconds for a whole run) to a child process that formats and
 writes them, so the run and its file take the time of the slower of the two instead of
@@ -26,7 +27,7 @@ import struct
 import numpy as np
 
 from .forked import fork
-from .table import format_rows
+from .table import RESULT_DIGITS, format_rows
 
 _ROWS, _SYNC = b"R", b"S"
 _MESSAGE = struct.Struct("<cq")  # kind, number of rows
@@ -41,7 +42,7 @@ class InlineWriter:
         self.file = file
 
     def write(self, rows: np.ndarray) -> None:
-        self.file.write(format_rows(rows).encode())
+        self.file.write(format_rows(rows, RESULT_DIGITS).encode())
 
     def sync(self) -> int:
         self.file.flush()

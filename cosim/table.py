@@ -48,8 +48,10 @@ class Table:
     def header(self) -> str:
         return csv_header(self.names, self.units)
 
-    def to_csv(self, path: Path) -> Path:
-        return atomic_write(path, self.header() + format_rows(self.rows))
+    def to_csv(self, path: Path, digits: int | None = None) -> Path:
+        """The table as CSV: every number exact (``repr``), or to ``digits`` significant
+        digits (results.csv: :data:`RESULT_DIGITS`)."""
+        return atomic_write(path, self.header() + format_rows(self.rows, digits))
 
     @classmethod
     def from_csv(cls, path: Path) -> "Table":
@@ -67,10 +69,28 @@ class Table:
         return cls(names, units, rows)
 
 
-def format_rows(rows: np.ndarray) -> str:
-    """The CSV lines of ``rows``, each number as its ``repr``: the shortest text that
-    reads back to the same double, so a file compares to its run to 1e-16."""
-    return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
+#: results.csv's significant digits: a number reads back within 5e-12 of itself, enough
+#: for comparing runs at 1e-10, and a block of rows formats 2.3x faster than with repr
+#: (0.20 against 0.46 s for a 31-year run here), which the loop waited for
+RESULT_DIGITS = 12
+
+
+def format_rows(rows: np.ndarray, digits: int | None = None) -> str:
+    """The CSV lines of ``rows``. ``digits=None``: each number as its ``repr``, the
+    shortest text that reads back to the same double (baseline.csv, schedules: files a
+    run reads back). Else ``%.{digits}g``, one format operation for the whole block."""
+    if digits is None:
+        return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
+    if not rows.size:
+        return ""
+    line = ",".join([f"%.{digits}g"] * rows.shape[1]) + "\n"
+    return (line * len(rows)) % tuple(rows.ravel().tolist())
+
+
+def rounded(rows: np.ndarray, digits: int = RESULT_DIGITS) -> np.ndarray:
+    """``rows`` as a file written with ``digits`` reads them back."""
+    text = format_rows(np.atleast_2d(rows), digits)
+    return np.loadtxt(io.StringIO(text), delimiter=",", ndmin=2).reshape(np.shape(rows))
 
 
 def csv_header(names: list[str], units: list[str]) -> str:

@@ -54,10 +54,11 @@ def test_a_run_that_crosses_a_pressure_limit_says_so_in_one_warning_line(tmp_pat
     rows = [[float(v) for v in line.split(",")] for line in lines[2:]]
     u_min = [row[names.index("plant.u_min")] for row in rows]
     below = [row[names.index("plant.area_below")] for row in rows]
-    assert s["u_min_MPa"] == min(u_min) / 1e6
-    assert s["u_min_time_s"] == rows[u_min.index(min(u_min))][0]
+    # results.csv holds 12 significant digits of the values the summary saw
+    assert s["u_min_MPa"] == pytest.approx(min(u_min) / 1e6, rel=1e-11)
+    assert s["u_min_time_s"] == pytest.approx(rows[u_min.index(min(u_min))][0], rel=1e-11)
     assert s["u_min_time_yr"] == pytest.approx(s["u_min_time_s"] / (365.25 * 86400))
-    assert s["area_below_max_km2"] == max(below) / 1e6
+    assert s["area_below_max_km2"] == pytest.approx(max(below) / 1e6, rel=1e-11)
     assert s["area_below_max_percent"] == pytest.approx(100.0, rel=1e-12)  # all of it
     assert s["area_below_max_time_s"] == 0.0  # from the first point
     assert s["area_above_max_km2"] == 0.0 and s["area_above_max_time_s"] is None

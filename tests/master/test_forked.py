@@ -61,7 +61,7 @@ def test_without_a_process_to_spare_every_job_runs_here(monkeypatch, tmp_path):
     csv.on_start(RunInfo(["time", "x"], ["s", "1"], 0.0, 1, 1.0))
     csv.on_block(0, np.array([[0.0, 1.5], [1.0, 2.5]]))
     csv.on_end(True)
-    assert (tmp_path / "results.csv").read_text().endswith("0.0,1.5\n1.0,2.5\n")
+    assert (tmp_path / "results.csv").read_text().endswith("0,1.5\n1,2.5\n")  # 12 significant digits
 
 
 def test_a_sigterm_that_lands_in_a_callback_still_stops_the_child(tmp_path, capfd):

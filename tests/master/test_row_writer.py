@@ -9,7 +9,7 @@ import pytest
 
 from cosim.forked import can_fork
 from cosim.row_writer import ForkedWriter, InlineWriter
-from cosim.table import Table
+from cosim.table import RESULT_DIGITS, Table
 
 pytestmark = pytest.mark.skipif(not can_fork(), reason="the writer forks on Linux only")
 
@@ -48,14 +48,29 @@ def test_the_child_writes_the_bytes_the_process_would(tmp_path):
     assert lengths == _write(InlineWriter, inline, blocks)
     assert forked.read_bytes() == inline.read_bytes()
     assert lengths[-1] == forked.stat().st_size
-    # and the same text as a Table's CSV (baseline.csv), read back bit for bit
-    table = Table(["a"] + [f"c{i}" for i in range(N_COLUMNS - 1)], ["s"] * N_COLUMNS,
-                  np.vstack(blocks))
-    table.to_csv(tmp_path / "table.csv")
+    # and the same text as Result.save's results.csv, which reads back to 12 digits
+    rows = np.vstack(blocks)
+    table = Table(["a"] + [f"c{i}" for i in range(N_COLUMNS - 1)], ["s"] * N_COLUMNS, rows)
+    table.to_csv(tmp_path / "table.csv", RESULT_DIGITS)
     assert (tmp_path / "table.csv").read_bytes().split(b"\n", 2)[2] == \
         forked.read_bytes().split(b"\n", 1)[1]
     back = Table.from_csv(tmp_path / "table.csv").rows
-    assert np.array_equal(back, np.vstack(blocks), equal_nan=True)
+    _within_12_digits(back, rows)
+    # the exact form (baseline.csv) reads back bit for bit
+    table.to_csv(tmp_path / "exact.csv")
+    assert np.array_equal(Table.from_csv(tmp_path / "exact.csv").rows, rows, equal_nan=True)
+
+
+def _within_12_digits(back, rows):
+    """%.12g: half a unit in the 12th significant digit; nan, inf and signed zeros kept."""
+    finite = np.isfinite(rows)
+    assert np.array_equal(np.isnan(back), np.isnan(rows))
+    assert np.array_equal(back[~finite & ~np.isnan(rows)], rows[~finite & ~np.isnan(rows)])
+    assert np.array_equal(np.signbit(back[rows == 0]), np.signbit(rows[rows == 0]))
+    x, y = back[finite], rows[finite]
+    normal = np.abs(y) >= np.finfo(float).tiny  # a subnormal keeps fewer digits itself
+    assert np.all(np.abs(x - y)[normal] <= 5.001e-12 * np.abs(y)[normal])
+    assert np.all(np.abs(x - y)[~normal] <= 5.001e-12 * np.finfo(float).tiny)
 
 
 def test_a_resumed_file_continues_where_a_sync_left_it(tmp_path):

@@ -14,6 +14,7 @@ from cosim.cache import SpinUpCache
 from cosim.observers import Observer
 from cosim.result import Result
 from cosim.scenario import ScenarioError
+from cosim.table import rounded
 
 WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s", "wall_time_s")
 
@@ -107,7 +108,9 @@ def test_saved_result_loads_back_bitwise(short_scenario, fmu_dir, tmp_path):
     r = cosim.simulate(short_scenario, fmus=fmu_dir)
     back = Result.load(r.save(tmp_path / "out"))
     assert back.names == r.names
-    assert np.array_equal(back.table.rows, r.table.rows)
+    # results.csv holds 12 significant digits, the baseline every digit
+    assert np.array_equal(back.table.rows, rounded(r.table.rows))
+    np.testing.assert_allclose(back.table.rows, r.table.rows, rtol=5.001e-12, atol=0)
     assert np.array_equal(back.baseline.rows, r.baseline.rows)
     assert back.summary == r.summary
     paths = back.plot(tmp_path / "out")
