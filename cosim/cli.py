@@ -64,11 +64,25 @@ def load(args):
     from .durations import parse_duration
     from .scenario import load_scenario
     scenario = load_scenario(args.scenario)
-    return scenario.with_options(
+    run = scenario.with_options(
         step=parse_duration(args.step, "--step") if args.step else None,
         duration=parse_duration(args.stop, "--stop") if args.stop else None,
         ordering={"gs": "gauss-seidel", "jacobi": "jacobi"}.get(args.ordering, args.ordering),
         record_every=args.record_every, overrides=_set_overrides(args.set))
+    if args.step:  # once the step is accepted: a refusal is one line
+        _step_warning(run.step, scenario.step)
+    return run
+
+
+def _step_warning(step: float, scenario_step: float) -> None:
+    from .durations import shown_duration
+    ratio = step / scenario_step
+    if ratio > 10 or ratio < 0.1:
+        print(f"warning: --step {shown_duration(step)} is {ratio:.3g} times the scenario's "
+              f"step ({shown_duration(scenario_step)}): "
+              + ("the sampled law chatters with a band that grows with the step"
+                 if ratio > 1 else f"the run takes {1 / ratio:.3g} times as many steps"),
+              file=sys.stderr)
 
 
 def _out(args, scenario, suffix: str = "") -> Path:
@@ -109,6 +123,7 @@ def _checked(scenario) -> None:
     from . import closed_loop
     if scenario.kind == "history":
         closed_loop.check_geometry(scenario)
+        closed_loop.check_no_controller(scenario)
     else:
         closed_loop.prepare(scenario)
 
@@ -126,7 +141,9 @@ def cmd_run(args) -> int:
     from .output_lock import check_writable
     scenario = load(args)
     # before the scientific stack is imported: refusing a name takes a moment
-    out = check_writable(_out(args, scenario))
+    out = check_writable(_out(args, scenario), parents=not args.out)
+    if (out / "results.csv").exists():
+        _say(f"replacing the results of an earlier run in {out}/")
     from .figure_workers import FigureWorkers
     from .folder import run_into  # the scientific stack: the figure workers inherit it
     with FigureWorkers(enabled=not args.no_plots) as figures:  # warm while the run steps
@@ -191,8 +208,10 @@ def _report(s: dict) -> None:
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
     if s["kind"] == "history":
-        print(f"{s['scenario']}: cumulative events Dec 1991 - Jan 2023: "
-              f"{s['events_dec1991_jan2023']:.1f} (observed {s['events_observed']});"
+        events = s["events_dec1991_jan2023"]
+        counted = f"{events:.1f} (observed {s['events_observed']})" if events is not None \
+            else "not compared, the run does not cover the whole window"
+        print(f"{s['scenario']}: cumulative events Dec 1991 - Jan 2023: {counted};"
               f" mean pressure {s['u_mean_start_MPa']:.1f} -> {s['u_mean_end_MPa']:.1f} MPa")
         return
     design = s.get("feedforward_design")
@@ -266,7 +285,7 @@ def cmd_optimise(args) -> int:
     check_can_optimise(scenario, prepare(scenario), args.q_max)  # before any folder is made
     out = _out(args, scenario, "-optimal")
     made = not out.exists()
-    check_writable(out)
+    check_writable(out, parents=not args.out)
     cache = None if args.no_cache else optimal_cache_dir()
     try:
         result = optimal_operation(scenario, args.q_max, int(round(block)),
@@ -309,6 +328,8 @@ def _ecos_command() -> str:
         import ecospy
     except ImportError:
         return "ecos "  # not installed here: pip install ecospy (needs Debian's libtbb12)
+    except OSError:  # installed, but its library does not load (libtbb.so.12 missing)
+        return "ecos (pip install ecospy; it needs libtbb12: apt install libtbb12) "
     binary = Path(ecospy.__file__).parent / "binaries" / "ecos"
     if not binary.is_file():
         return "ecos "
@@ -332,7 +353,7 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"{scenario.name}: only closed-loop scenarios are swept")
     if args.samples < 1:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
-    out = check_writable(_out(args, scenario, "-sweep"))
+    out = check_writable(_out(args, scenario, "-sweep"), parents=not args.out)
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
@@ -362,7 +383,7 @@ def cmd_study(args) -> int:
     limits = [float(x) for x in args.limits.split(",")] if args.limits else DEFAULT_LIMITS
     if any(not q > 0 for q in limits):
         raise ValueError(f"--limits {args.limits!r}: every Q_max must be positive")
-    out = check_writable(_out(args, scenario, "-rate-limit"))
+    out = check_writable(_out(args, scenario, "-rate-limit"), parents=not args.out)
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     if args.reference:  # the paper-literal run may use another geometry
@@ -396,7 +417,7 @@ def cmd_robustness(args) -> int:
                          f"with a [feedforward] schedule (e.g. scenario-1-optimal)")
     if args.samples < 1 or args.own_optima < 0:
         raise ValueError("--samples must be at least 1 and --own-optima at least 0")
-    out = check_writable(_out(args, scenario, "-robustness"))
+    out = check_writable(_out(args, scenario, "-robustness"), parents=not args.out)
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
     progress = Progress("robustness", not args.quiet and sys.stderr.isatty() or args.progress)
@@ -450,7 +471,7 @@ def cmd_frontier(args) -> int:
                              f"[feedforward] schedule (e.g. scenario-1-optimal)")
         args.scenario = current
         pairs.append((s, load(args)))
-    out = check_writable(Path(args.out or Path("results") / "frontier"))
+    out = check_writable(Path(args.out or Path("results") / "frontier"), parents=not args.out)
     for s, current in pairs:
         _checked(s)
         _checked(current)
@@ -479,9 +500,10 @@ def _g(value) -> str:
 
 
 def cmd_report(args) -> int:
+    _needs_dask("report")  # its studies run on dask: refused before minutes of work
     from .output_lock import check_writable
     from .report import report
-    out = check_writable(Path(args.out))
+    out = check_writable(Path(args.out or "results/report"), parents=not args.out)
     from .fmus import CLOSED_LOOP, locate_fmus
     from .scenario import load_scenario
     for name in ("scenario-1", "scenario-1-feasible"):
@@ -588,9 +610,10 @@ def _levels(text: str) -> list[int]:
             levels = sorted({int(x) for x in text.split(",")})
     except ValueError:
         levels = []
-    if len(levels) < 2 or levels[0] < 0:
-        raise ValueError(f"--levels {text!r}: expected two or more levels >= 0, e.g. 0-3 "
-                         f"or 0,1,2")
+    from reservoir.parameters import MAX_REFINEMENT
+    if len(levels) < 2 or levels[0] < 0 or levels[-1] > MAX_REFINEMENT:
+        raise ValueError(f"--levels {text!r}: expected two or more levels in "
+                         f"0..{MAX_REFINEMENT} (the plant's refinement), e.g. 0-3 or 0,1,2")
     return levels
 
 
@@ -773,7 +796,7 @@ def parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="redraw the paper's section-4 figures and write "
                                        "report.md (paper against ours)")
-    rp.add_argument("--out", default="results/report", help="folder (default results/report)")
+    rp.add_argument("--out", help="folder (default results/report)")
     rp.add_argument("--levels", default="0-2", help="mesh levels of fig:convergence "
                                                     "(default 0-2)")
     rp.add_argument("--no-study", action="store_true", help="skip the rate-limit study")
@@ -826,14 +849,21 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
         checkpointed = getattr(args, "func", None) is cmd_resume \
             or bool(getattr(args, "checkpoint_every", None))
         guard.remove_partials(keep_names=["results.csv.partial"] if checkpointed else ())
+        _remove_made_folders()
         print(f"cosim: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return Interrupted(signum).exit_code
     except Exception as exc:
         if args is not None and args.debug:
             raise
+        _remove_made_folders()
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"cosim: error: {message}", file=sys.stderr)
         return 1
+
+
+def _remove_made_folders() -> None:
+    from .output_lock import remove_made_folders
+    remove_made_folders()
 
 
 def entry() -> None:

@@ -61,6 +61,28 @@ def geometry_file(scenario: Scenario) -> str:
     return str(scenario.geometry or DEFAULT_GEOMETRY)
 
 
+def check_no_controller(scenario: Scenario) -> None:
+    """A scenario that runs the plant alone refuses controller parameters: they would
+    change nothing, silently."""
+    if scenario.controller:
+        name = sorted(scenario.controller)[0]
+        raise ScenarioError(f"{scenario.origin('controller.' + name)}: a {scenario.kind} "
+                            f"scenario runs the plant alone, without a controller")
+
+
+def not_a_parameter(name: str, known, fmu: str) -> str:
+    """Why ``name`` is refused: an array given as one value (``K1`` for K1[1..6]), or a
+    name the FMU does not have, with the closest it has."""
+    import difflib
+    elements = [k for k in known if k.startswith(name + "[")]
+    if elements:
+        return (f"{name} is an array of {len(elements)} values ({elements[0]} .. "
+                f"{elements[-1]}): set each element, {fmu}.{name}[i]=VALUE")
+    close = difflib.get_close_matches(name, list(known), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return f"not a parameter of the {fmu} FMU{hint}"
+
+
 def prepare(scenario: Scenario) -> LoopSetup:
     check_geometry(scenario)
     regions = output_regions(geometry_file(scenario))
@@ -80,8 +102,8 @@ def prepare(scenario: Scenario) -> LoopSetup:
     params = default_parameters(regions)
     unknown = sorted(set(scenario.controller) - set(params))
     if unknown:
-        raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: not a parameter "
-                            f"of the controller FMU")
+        raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: "
+                            f"{not_a_parameter(unknown[0], params, 'controller')}")
     params.update(scenario.controller)
     W = weights(scenario, params, regions)
     overrides = {"n_demand": float(len(scenario.demand))}
@@ -92,8 +114,9 @@ def prepare(scenario: Scenario) -> LoopSetup:
     try:
         build_law(params, regions)  # fail here with the reason, before any FMU is loaded
     except ValueError as exc:
-        raise ScenarioError(f"{scenario.source}: the controller cannot be built: {exc}") \
-            from None
+        set_here = [k for k, _ in scenario.overridden if k.startswith("controller.")]
+        where = ", ".join(scenario.origin(k) for k in set_here) or scenario.source
+        raise ScenarioError(f"{where}: the controller cannot be built: {exc}") from None
     _check_ranges(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
@@ -193,10 +216,8 @@ def reference_demand_volume(setup: LoopSetup) -> float:
     s = setup.scenario
     if not s.demand:
         return 0.0
-    grid = setup.t0 + setup.step * np.arange(int(np.ceil(s.pressure.duration / setup.step
-                                                         - 1e-9)))
-    return float(signals.demand(s.demand, setup.production, grid, setup.step).sum()) \
-        * setup.step
+    n = int(np.ceil(s.pressure.duration / setup.step - 1e-9))
+    return signals.demand_volume(s.demand, setup.production, setup.t0, setup.step, n)
 
 
 def external_samples(setup: LoopSetup, start: signals.StartConditions,

@@ -24,3 +24,12 @@ def parse_duration(text: str, option: str | None = None) -> float:
     if not (math.isfinite(seconds) and seconds > 0):
         raise ValueError(f"{where}invalid duration {text!r}: must be positive")
     return seconds
+
+
+def shown_duration(seconds: float) -> str:
+    """``seconds`` in the largest unit of at least one, to 4 significant digits
+    (``10.33y``, ``1d``, ``0.5s``): as a user types a duration."""
+    for unit in ("y", "d", "h", "min"):
+        if seconds >= UNITS[unit]:
+            return f"{seconds / UNITS[unit]:.4g}{unit}"
+    return f"{seconds:.4g}s"

@@ -1,14 +1,15 @@
-"""Two processes, forked before ``cosim run``'s loop, that draw its figures after it.
+"""A process, forked before ``cosim run``'s loop, that draws its figures after it.
 
 Drawing the figures cost as much as the run: matplotlib's import (0.4-0.6 s here) and
-its first text layout, then about 0.3 s a figure. :class:`FigureWorkers` forks its
-children (:func:`cosim.forked.fork`: SIGINT ignored, SIGTERM ends them) once the
-scientific stack is imported, so each imports matplotlib and draws a throw-away figure
-on the other core while the run steps; after the run, :meth:`draw` sends each child the
-result (its table, baseline and summary, pickled: milliseconds) and the names of half of
-the figures, and waits for both. The figures are complete when ``draw`` returns, as
-before: the command's files are all there when it ends. Where the system cannot fork,
-or a child has gone, the figures are drawn here instead.
+its first text layout, then about 0.3 s a figure. :class:`FigureWorkers` forks a child
+(:func:`cosim.forked.fork`: SIGINT ignored, SIGTERM ends it) once the scientific stack
+is imported, so it imports matplotlib and draws a throw-away figure on the other core
+while the run steps. After the run, :meth:`draw` sends it the result (its table,
+baseline and summary, pickled: milliseconds); the child draws the figures on both cores
+as ``cosim plot`` does (:func:`cosim.plots.plot_result` with ``processes=2``: it forks
+once more, with matplotlib imported and warm), and :meth:`draw` waits for it. The
+figures are complete when ``draw`` returns, as before: the command's files are all there
+when it ends. Where the system cannot fork, or the child has gone, they are drawn here.
 """
 from __future__ import annotations
 
@@ -51,9 +52,9 @@ class _Child:
                 request = _receive(requests)
                 if request is None:
                     return  # the run failed or was interrupted: nothing to draw
-                result, out_dir, names = pickle.loads(request)
+                result, out_dir = pickle.loads(request)
                 try:
-                    answer = (True, plot_result(result, out_dir, only=names))
+                    answer = (True, plot_result(result, out_dir, processes=2))
                 except Exception as exc:
                     answer = (False, f"{type(exc).__name__}: {exc}")
                 _send(answers, pickle.dumps(answer))
@@ -88,15 +89,14 @@ class _Child:
 
 
 class FigureWorkers:
-    """``with FigureWorkers() as workers: ...; workers.draw(result, out)``. ``enabled``
+    """``with FigureWorkers() as figures: ...; figures.draw(result, out)``. ``enabled``
     False (``--no-plots``) forks nothing."""
 
-    def __init__(self, enabled: bool = True, processes: int = 2):
-        self.children: list[_Child] = []
+    def __init__(self, enabled: bool = True):
+        self.child: _Child | None = None
         if enabled and can_fork():
             try:
-                for _ in range(processes):
-                    self.children.append(_Child())
+                self.child = _Child()
             except OSError:  # no process to spare: drawn here, later
                 pass
 
@@ -107,33 +107,26 @@ class FigureWorkers:
         self.close(stop=True)  # not asked to draw: no need to wait for a warm-up
 
     def close(self, stop: bool = True) -> None:
-        for child in self.children:
-            child.close(stop)
-        self.children = []
+        if self.child is not None:
+            self.child.close(stop)
+            self.child = None
 
     def draw(self, result, out_dir: Path) -> list[Path]:
-        """``result``'s figures in ``out_dir``, every other one in each child."""
-        from .plots import figure_names, plot_result
+        """``result``'s figures in ``out_dir``."""
+        from .plots import plot_result
         from .result import Result
-        names = figure_names(result.summary)
-        if not self.children:
-            return plot_result(result, out_dir, processes=2)
         light = Result(result.table, result.summary, None, result.baseline)
-        shares = [names[i::len(self.children)] for i in range(len(self.children))]
-        asked = [child.ask(pickle.dumps((light, Path(out_dir), share)))
-                 for child, share in zip(self.children, shares)]
-        paths = {}
+        answer = None
         try:
-            for child, share, sent in zip(self.children, shares, asked):
-                answer = child.answer() if sent else None
-                if answer is None:  # the child has gone: its share here
-                    answer = (True, plot_result(result, out_dir, only=share))
-                ok, value = answer
-                if not ok:
-                    raise ChildFailed(value)
-                paths.update(zip(share, value))
+            if self.child is not None and self.child.ask(pickle.dumps((light, Path(out_dir)))):
+                answer = self.child.answer()
+            if answer is None:  # no child, or it has gone
+                return plot_result(result, out_dir, processes=2)
         except BaseException:
             self.close(stop=True)
             raise
         self.close(stop=False)
-        return [paths[n] for n in names]
+        ok, value = answer
+        if not ok:
+            raise ChildFailed(value)
+        return value

@@ -23,6 +23,7 @@ from .fmus import locate_fmus
 from .master import Grid
 from .metrics import PressureLimits
 from .observers import Observer, Recorder
+from .provenance import provenance
 from .result import Result
 from .scenario import Scenario
 from .spinup import fed_before_each_step, plant_alone, run_plant_alone
@@ -84,6 +85,7 @@ def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
         "duration_yr": duration / SECONDS_PER_YEAR, "record_every": scenario.record_every,
         "refinement": pp.refinement, "demand_rows": setup.n_r,
         "seismicity_start": scenario.seismicity_start, "geometry": setup.geometry,
+        **provenance(scenario),
         "region_names": list(regions.names),
         "events": float(counted[0]),
         "events_by_region": {n: float(c) for n, c in zip(names, counted[1:])},

@@ -82,15 +82,27 @@ class OutputFolderError(ValueError):
     """An output folder that cannot be written; the message names it."""
 
 
-def check_writable(out: Path, option: str = "--out") -> Path:
+#: the folders :func:`check_writable` created, outermost first: removed again, if still
+#: empty, when the command fails (:func:`remove_made_folders`)
+made: list[Path] = []
+
+
+def check_writable(out: Path, option: str = "--out", parents: bool = False) -> Path:
     """Refuse an output folder that cannot be written, or that another command writes,
     before any simulation: a real write probe, since root ignores permission bits. The
-    folder's lock (:mod:`cosim.output_lock`) is then this process's until it ends."""
+    folder's lock (:mod:`cosim.output_lock`) is then this process's until it ends. A
+    folder whose parent does not exist is refused unless ``parents`` (the default
+    results/NAME): a mistyped --out made a whole tree."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"{option} {out}: is a file, not a folder; name a folder")
+    if not parents and not out.parent.is_dir():
+        raise OutputFolderError(f"{option} {out}: its folder {out.parent} does not exist; "
+                                f"create it first or name another")
+    missing = [p for p in (out, *out.parents) if not p.exists()][::-1]
     try:
         out.mkdir(parents=True, exist_ok=True)
+        made.extend(p for p in missing if p.is_dir())
         acquire(out, option)
         fd, probe = tempfile.mkstemp(prefix=".cosim-write-probe-", dir=out)
         os.close(fd)
@@ -99,3 +111,14 @@ def check_writable(out: Path, option: str = "--out") -> Path:
         raise OutputFolderError(f"{option} {out}: cannot write there ({exc.strerror or exc}); "
                                 f"choose another folder") from None
     return out
+
+
+def remove_made_folders() -> None:
+    """The folders :func:`check_writable` made, removed where still empty (a command
+    that failed or was interrupted before writing there leaves none behind)."""
+    for path in reversed(made):
+        try:
+            path.rmdir()
+        except OSError:  # not empty, or gone: kept
+            pass
+    made.clear()

@@ -74,21 +74,10 @@ def run_ends(x: np.ndarray, edges: np.ndarray | None) -> np.ndarray:
     return np.column_stack([x[edges[:-1]], x[edges[1:] - 1]]).ravel()
 
 
-def figure_names(summary: dict) -> list[str]:
-    """The figures a result of this kind gets, in the order :func:`plot_result` returns."""
-    if summary.get("kind") == "history":
-        return ["history"]
-    if summary.get("kind") == "open-loop":  # no controller, no tracking error
-        return ["outputs", "wells", "events"]
-    return ["outputs", "wells", "error_norm", "events"]
-
-
-def plot_result(result, out_dir: Path, processes: int = 1,
-                only: list[str] | None = None) -> list[Path]:
-    """The figures of ``result`` in ``out_dir`` (``only``: those of
-    :func:`figure_names` named); ``processes=2`` draws half of them in a forked child
-    (:mod:`cosim.forked`). ``cosim run`` draws them in children forked before its loop
-    (:mod:`cosim.figure_workers`)."""
+def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
+    """The figures of ``result`` in ``out_dir``; ``processes=2`` draws half of them in a
+    forked child (:mod:`cosim.forked`). ``cosim run`` asks a child it forked before its
+    loop to do this (:mod:`cosim.figure_workers`)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = result.summary
@@ -96,16 +85,16 @@ def plot_result(result, out_dir: Path, processes: int = 1,
     year = data.x(result.years)
     name = s.get("scenario", "")
     if s.get("kind") == "history":
-        jobs = {"history": lambda: _history(out_dir, data, year, name)}
-    else:
-        base = _View(result.baseline)
-        base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
-        regions = _regions(s)
-        jobs = {"outputs": lambda: _outputs(out_dir, data, year, name, regions),
-                "wells": lambda: _wells(out_dir, data, year, name, regions),
-                "error_norm": lambda: _error_norm(out_dir, data, year, s),
-                "events": lambda: _events(out_dir, data, year, base, base_year, s)}
-    jobs = [jobs[n] for n in figure_names(s) if only is None or n in only]
+        return [_history(out_dir, data, year, name)]
+    base = _View(result.baseline)
+    base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
+    regions = _regions(s)
+    jobs = [lambda: _outputs(out_dir, data, year, name, regions),
+            lambda: _wells(out_dir, data, year, name, regions),
+            lambda: _error_norm(out_dir, data, year, s),
+            lambda: _events(out_dir, data, year, base, base_year, s)]
+    if s.get("kind") == "open-loop":  # no controller, no tracking error
+        del jobs[2]
     if processes < 2:
         return [job() for job in jobs]
     _pyplot()  # imported once, before the fork

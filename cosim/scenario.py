@@ -42,6 +42,11 @@ SEISMICITY_STARTS = ("background", "history")
 #: 1.5 kB per step (31 years at a 1-hour step are 271 575 steps). Beyond it numpy's
 #: allocation failed with "Unable to allocate 272. GiB", naming neither step nor stop.
 MAX_STEPS = 1_000_000
+#: how far the last communication point may lie beyond the duration, as a share of it. A
+#: run covers whole steps of H: "31y" at H = 1 d ends 0.25 d (2e-5) late, "1y" 0.75 d
+#: (2e-3), "1mo" 0.56 d (1.8e-2); a step of 10 years made the 31-year run 40 years long
+#: (0.29), 7 years 35 (0.13). Every calendar duration at the built-in steps passes
+GRID_OVERSHOOT = 0.05
 #: the longest scenario name: it names the folder results/NAME[-sweep...]
 MAX_NAME = 100
 
@@ -178,7 +183,7 @@ class Scenario:
             changes[section] = {**getattr(self, section), **values}
             marked.update({f"{section}.{name}": origin for name in values})
         new = replace(self, **changes, overridden=tuple(marked.items()))
-        _check_run_fields(new, "command line")
+        _check_run_fields(new, "command line" if origin == "--set" else "simulate()")
         return new
 
 
@@ -598,7 +603,17 @@ def _check_run_fields(s: Scenario, where: str) -> None:
                 or not math.isfinite(value) or (name != "transient" and not value > 0):
             fail(name, f"expected a positive number of seconds, got {_shown(value)}")
     if s.step > s.duration:
-        fail("step", f"the step ({s.step:g} s) is longer than the duration ({s.duration:g} s)")
+        from .durations import shown_duration
+        fail("step", f"the step ({shown_duration(s.step)}) is longer than the duration "
+                     f"({shown_duration(s.duration)})")
+    n = max(1, math.ceil(s.duration / s.step - 1e-9))
+    if (n * s.step - s.duration) > GRID_OVERSHOOT * s.duration:
+        from .durations import shown_duration
+        divides = s.duration / max(1, round(s.duration / s.step))
+        fail("step", f"{n} steps of {shown_duration(s.step)} run to "
+                     f"{shown_duration(n * s.step)}, beyond the duration of "
+                     f"{shown_duration(s.duration)}; take a step that divides it, e.g. "
+                     f"{shown_duration(divides)} ({divides:.10g} s)")
     if s.duration / s.step > MAX_STEPS:
         fail("duration/step", f"{s.duration:g} s at a step of {s.step:g} s are "
                               f"{s.duration / s.step:.4g} communication steps; a run has at "

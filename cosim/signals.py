@@ -74,6 +74,36 @@ def demand(rows: tuple[DemandRow, ...], production: ProductionHistory, t: np.nda
     return out
 
 
+#: the most samples :func:`demand_volume` takes at once
+SAMPLES_AT_ONCE = 1 << 20
+
+
+def demand_volume(rows: tuple[DemandRow, ...], production: ProductionHistory, t0: float,
+                  step: float, n: int, factor: float = RESERVOIR_M3_PER_SURFACE_M3) -> float:
+    """sum_k sum_r D_r(t_k) H over the n steps from t0 [m^3]: the demand's volume as the
+    run samples it. Up to :data:`SAMPLES_AT_ONCE` steps from the samples themselves;
+    beyond (a run cut short by --stop at a step far below the reference's duration, 15
+    years at 0.5 s were 423 GiB of samples) without them: a history row's step means
+    telescope to the production's exact volume, a constant is n H of it, a series is
+    summed a block at a time."""
+    if n <= SAMPLES_AT_ONCE:
+        return float(demand(rows, production, t0 + step * np.arange(n), step).sum()) * step
+    total = 0.0
+    for row in rows:
+        if row.signal == "history":
+            volume = factor * (production.cumulative_surface_volume(t0 + n * step)
+                               - production.cumulative_surface_volume(t0))
+        elif row.signal == "constant":
+            volume = row.value * n * step
+        else:
+            volume = step * sum(
+                float(np.interp(step * np.arange(k, min(n, k + SAMPLES_AT_ONCE)),
+                                row.times, row.values).sum())
+                for k in range(0, n, SAMPLES_AT_ONCE))
+        total += row.scale * float(volume)
+    return total
+
+
 def pressure_references(spec: PressureReference, t_rel: np.ndarray, start: StartConditions,
                         demand_volume: float, demand_total: np.ndarray | None = None,
                         step: float | None = None) -> np.ndarray:

@@ -50,6 +50,7 @@ from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
 from .metrics import LoopMetrics, PressureLimits
 from .observers import Dispatch, Observer, Recorder, RunInfo
+from .provenance import provenance
 from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
 from .spinup import (
@@ -261,6 +262,7 @@ def _summary(setup, metrics: LoopMetrics, spin: SpinUp, engine: str, storage: fl
         "record_every": s.record_every, "refinement": setup.plant_params.refinement,
         "demand_rows": setup.n_r, "seismicity_start": s.seismicity_start,
         "geometry": setup.geometry, "region_names": list(setup.regions.names),
+        **provenance(s),
     }
     out.update(metrics.summary())
     # With no-flux boundaries beta h A d(u_mean)/dt = sum_j Q_j: what the demand alone
@@ -297,10 +299,11 @@ class _Window(Observer):
                 self.at[bound] = float(np.interp(bound, t, rows[:, self.c_e]))
         self.last = block[-1].copy()
 
-    def events(self) -> float:
+    def events(self) -> float | None:
+        """The events over the whole window; None when the run does not cover it (a
+        count over part of it compares with no observed number)."""
         ends = [self.at.get(b) for b in WINDOW]
-        first, last = self.first[self.c_e], self.last[self.c_e]
-        return (last if ends[1] is None else ends[1]) - (first if ends[0] is None else ends[0])
+        return None if None in ends else ends[1] - ends[0]
 
 
 class _SeismicityClock(Observer):
@@ -335,6 +338,7 @@ def run_history(scenario: Scenario, fmus=None, observers=(), build: bool = True,
 
 def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
     closed_loop.check_geometry(scenario)
+    closed_loop.check_no_controller(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
     (plant_path,) = locate_fmus(fmus, build, names=("ReservoirPlant",))
@@ -366,6 +370,7 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         "step_s": scenario.step, "steps": len(t) - 1, "record_every": scenario.record_every,
         "seismicity_start": scenario.seismicity_start,
         "seismicity_start_time_s": float(WINDOW[0]) if background else float(t0),
+        **provenance(scenario),
         "events_dec1991_jan2023": window.events(), "events_observed": OBSERVED_EVENTS,
         "u_mean_start_MPa": float(window.first[window.c_u] / 1e6),
         "u_mean_end_MPa": float(window.last[window.c_u] / 1e6),

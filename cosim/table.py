@@ -23,11 +23,7 @@ class Table:
         self.index = {n: i for i, n in enumerate(self.names)}
 
     def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.rows[:, self.index[name]]
-        except KeyError:
-            raise KeyError(f"no column {name!r} (columns: {', '.join(self.names[:8])}, ...)") \
-                from None
+        return self.rows[:, self.column(name)]
 
     def __contains__(self, name: str) -> bool:
         return name in self.index
@@ -36,7 +32,15 @@ class Table:
         return len(self.rows)
 
     def unit(self, name: str) -> str:
-        return self.units[self.index[name]]
+        return self.units[self.column(name)]
+
+    def column(self, name: str) -> int:
+        """The index of column ``name``; a KeyError that lists the columns otherwise."""
+        try:
+            return self.index[name]
+        except KeyError:
+            raise KeyError(f"no column {name!r} (columns: {', '.join(self.names[:8])}, ...)") \
+                from None
 
     def matching(self, prefix: str) -> list[str]:
         """The names of a vector, e.g. ``matching("plant.y_u")`` -> plant.y_u[1], ..."""

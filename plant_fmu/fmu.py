@@ -16,7 +16,7 @@ from fmi_facade import kernels, state_blob
 from fmi_facade.slave import StepFailed, TableSlave
 from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
-from reservoir.parameters import PRESSURE_LIMIT_MAX, PlantParameters
+from reservoir.parameters import MAX_REFINEMENT, PRESSURE_LIMIT_MAX, PlantParameters
 
 from .kernel import PlantKernel
 from .model import LIMIT_OUTPUTS, NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
@@ -49,7 +49,7 @@ RANGES = {
     "background_rate": dict(min=1e-14, max=1e-2),
     # absolute pressures, as the pressure limits
     "initial_pressure": dict(min=0.0, max=PRESSURE_LIMIT_MAX),
-    "refinement": dict(min=0, max=6),
+    "refinement": dict(min=0, max=MAX_REFINEMENT),
     # below NEGLIGIBLE_STEP / MAX_SUBSTEPS = 1e-9 s no step could move the state; ten
     # years bound c_hy dt, with the diffusivity's bound, where the solve is exact
     "max_step": dict(min=NEGLIGIBLE_STEP / MAX_SUBSTEPS, max=10 * SECONDS_PER_YEAR),

@@ -17,6 +17,11 @@ from .units import KM, MPA, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 PRESSURE_LIMIT_MAX = 1e9
 
 
+#: the finest mesh: level 6 has 4**6 times the base triangles (about 1 GB to factorise at
+#: level 5 already)
+MAX_REFINEMENT = 6
+
+
 @dataclass(frozen=True)
 class PlantParameters:
     #: hydraulic diffusivity c_hy [m^2/s]; paper: 4.4e-2 km^2/h
@@ -33,7 +38,7 @@ class PlantParameters:
     background_rate: float = 0.99 / SECONDS_PER_YEAR
     #: initial pressure u^0, uniform [Pa]; our choice, ~35 MPa at Groningen's start (fig:uvalidation)
     initial_pressure: float = 35.0 * MPA
-    #: refinement level: each level splits every triangle into four
+    #: refinement level: each level splits every triangle into four (0..MAX_REFINEMENT)
     refinement: int = 0
     #: largest internal time step [s]; a communication step is cut into equal sub-steps
     max_step: float = 86400.0
@@ -70,8 +75,9 @@ class PlantParameters:
         if not self.u_lower < self.u_upper:
             raise ValueError(f"u_lower must be below u_upper, got u_lower = {self.u_lower!r} Pa "
                              f"and u_upper = {self.u_upper!r} Pa")
-        if int(self.refinement) != self.refinement or not 0 <= self.refinement <= 6:
-            raise ValueError(f"refinement must be an integer in 0..6, got "
+        if int(self.refinement) != self.refinement or \
+                not 0 <= self.refinement <= MAX_REFINEMENT:
+            raise ValueError(f"refinement must be an integer in 0..{MAX_REFINEMENT}, got "
                              f"{_shown(self.refinement)}")
 
 

@@ -55,6 +55,25 @@ def seismicity_tolerance(model, u, H):
     return TOL + 10 * np.finfo(float).eps * amplification
 
 
+def area_tolerance(model, u_kernel, u_numpy):
+    """TOL, plus what the two fields' difference can move the areas below u_lower and
+    above u_upper: a triangle's share below a level L moves by at most 6 du / (u3 - u1)
+    when its corners (u1 <= u3) move by du, and at most by all of it (a triangle flat at
+    L). Random fields give triangles whose corners differ by a few pascals at the level,
+    where a round-off of 1e-8 Pa moved the area by 0.03 m2 of 43 km2 (found by this test)."""
+    du = np.max(np.abs(u_kernel - u_numpy)) + 4 * np.finfo(float).eps * np.max(np.abs(u_numpy))
+    corners = u_numpy[model._triangles]
+    u1, u3 = corners.min(axis=0), corners.max(axis=0)
+    spread = u3 - u1
+    with np.errstate(divide="ignore"):
+        share = np.minimum(1.0, np.where(spread > 0, 6 * du / spread, 1.0))
+    moved = 0.0
+    for level in (model.params.u_lower, model.params.u_upper):
+        near = (u1 - du <= level) & (level <= u3 + du)
+        moved = max(moved, float(model._triangle_area[near] @ share[near]))
+    return moved
+
+
 def assert_same_step(model, kernel, values, Q, H):
     before = model.state
     tol_R = seismicity_tolerance(model, before.u, H)
@@ -67,8 +86,13 @@ def assert_same_step(model, kernel, values, Q, H):
         return False
     s, out = kernel.state, values[model.n_wells:]
     for name, index in groups(model).items():
+        if name == "areas":
+            got, want = out[index], model.last_outputs[index]
+            assert np.max(np.abs(got - want)) <= TOL * np.max(np.abs(want)) \
+                + area_tolerance(model, s.u, model.state.u), name
+            continue
         assert_close(out[index], model.last_outputs[index], name,
-                     TOL if name in ("pressures", "areas") else tol_R)
+                     TOL if name == "pressures" else tol_R)
     assert_close(s.u, model.state.u, "u")
     assert_close(s.R, model.state.R, "R", tol_R)
     assert before is not model.state

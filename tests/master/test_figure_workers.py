@@ -1,6 +1,6 @@
-"""cosim run's figures drawn by children forked before its loop (cosim.figure_workers):
-the same files as drawing them in the process, the work shared, no child left behind,
-and a child that has gone replaced by the parent."""
+"""cosim run's figures drawn by a child forked before its loop (cosim.figure_workers):
+the same files as drawing them in the process, no child left behind, and a child that
+has gone replaced by the parent."""
 import os
 import signal
 
@@ -27,9 +27,9 @@ def _gone(pids):
 def test_the_workers_draw_the_files_the_process_draws(result, tmp_path):
     here = result.plot(tmp_path / "here")
     with FigureWorkers() as workers:
-        pids = [c.pid for c in workers.children]
+        pids = [workers.child.pid]
         drawn = workers.draw(result, tmp_path / "workers")
-    assert len(set(pids)) == 2 and os.getpid() not in pids
+    assert os.getpid() not in pids
     assert [p.name for p in drawn] == [p.name for p in here]
     for a, b in zip(drawn, here):
         assert a.read_bytes() == b.read_bytes()
@@ -39,10 +39,10 @@ def test_the_workers_draw_the_files_the_process_draws(result, tmp_path):
 
 def test_a_worker_that_has_gone_leaves_its_share_to_the_parent(result, tmp_path):
     with FigureWorkers() as workers:
-        gone = workers.children[1].pid
+        gone = workers.child.pid
         os.kill(gone, signal.SIGKILL)
         os.waitpid(gone, 0)
-        workers.children[1].pid = None  # reaped here: the workers must not wait for it
+        workers.child.pid = None  # reaped here: the workers must not wait for it
         drawn = workers.draw(result, tmp_path)
     assert [p.name for p in drawn] == ["outputs.png", "wells.png", "error_norm.png",
                                        "events.png"]
@@ -52,7 +52,7 @@ def test_a_worker_that_has_gone_leaves_its_share_to_the_parent(result, tmp_path)
 def test_a_run_that_fails_stops_the_workers_at_once(tmp_path):
     with pytest.raises(RuntimeError, match="the run failed"):
         with FigureWorkers() as workers:
-            pids = [c.pid for c in workers.children]
+            pids = [workers.child.pid]
             raise RuntimeError("the run failed")
     _gone(pids)
     assert list(tmp_path.iterdir()) == []
@@ -60,4 +60,4 @@ def test_a_run_that_fails_stops_the_workers_at_once(tmp_path):
 
 def test_no_plots_forks_nothing():
     with FigureWorkers(enabled=False) as workers:
-        assert workers.children == []
+        assert workers.child is None

@@ -82,11 +82,11 @@ def test_command_line_overrides_are_checked():
 @pytest.mark.parametrize("options, message", [
     # the Python API and run.json reach with_options with any value: each failed later
     # with a message naming neither the field nor where it came from
-    (dict(step=float("nan")), "command line: step: expected a positive number of seconds"),
-    (dict(duration="5y"), "command line: duration: expected a positive number of seconds"),
-    (dict(duration=1e300), "command line: duration/step: "),
-    (dict(step=1.0), "command line: duration/step: "),
-    (dict(record_every=10**20), "command line: record_every: must be a positive integer"),
+    (dict(step=float("nan")), "simulate(): step: expected a positive number of seconds"),
+    (dict(duration="5y"), "simulate(): duration: expected a positive number of seconds"),
+    (dict(duration=1e300), "simulate(): duration/step: "),
+    (dict(step=1.0), "simulate(): duration/step: "),
+    (dict(record_every=10**20), "simulate(): record_every: must be a positive integer"),
     (dict(overrides=[("plant", 1)]), "set=: expected a mapping of parameter overrides"),
     (dict(overrides={"plant": [1]}), "set=: 'plant': expected plant or controller"),
     (dict(overrides={"controller": {"l": "x"}}), "set= controller.l='x': expected a finite"),

@@ -1,0 +1,144 @@
+"""Commands that fail before the work, not after it, and leave nothing behind; runs that
+record what was changed; the demand's volume without its samples."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim import cli, signals
+from cosim.durations import UNITS
+from cosim.scenario import ScenarioError, load_scenario
+
+YEAR, DAY = UNITS["y"], UNITS["d"]
+
+
+def _main(capsys, *argv):
+    code = cli.main(list(argv))
+    return code, capsys.readouterr().err.strip()
+
+
+def test_report_without_dask_is_refused_before_any_work(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed: ImportError
+    code, err = _main(capsys, "report", "--out", str(tmp_path / "report"))
+    assert code == 1 and "cosim report needs dask.distributed" in err and "[sweep]" in err
+    assert not (tmp_path / "report").exists()
+
+
+def test_an_ecospy_whose_library_does_not_load_still_names_the_command(monkeypatch, tmp_path):
+    (tmp_path / "ecospy.py").write_text(
+        "raise OSError('libtbb.so.12: cannot open shared object file')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "ecospy", raising=False)
+    monkeypatch.setattr("shutil.which", lambda name: None)
+    assert "libtbb12" in cli._ecos_command()
+
+
+def test_convergence_levels_beyond_the_plant_are_refused(capsys):
+    code, err = _main(capsys, "convergence", "--levels", "0-7")
+    assert code == 1 and "0..6" in err and err.count("\n") == 0
+
+
+@pytest.mark.parametrize("step_yr, suggested", [(10, "10.33y"), (7, "7.75y"), (5, "5.167y")])
+def test_a_step_that_runs_past_the_duration_is_refused_naming_one_that_divides_it(
+        step_yr, suggested):
+    s = load_scenario("scenario-1")
+    with pytest.raises(ScenarioError, match=rf"beyond the duration of 31y; take a step that "
+                                            rf"divides it, e.g. {suggested}"):
+        s.with_options(step=step_yr * YEAR)
+    n = round(s.duration / (step_yr * YEAR))
+    assert s.with_options(step=s.duration / n).n_steps == n
+
+
+@pytest.mark.parametrize("duration", [31 * YEAR, YEAR, YEAR / 12, 60 * DAY])
+def test_calendar_durations_at_a_day_are_run(duration):
+    s = load_scenario("scenario-1").with_options(duration=duration)
+    assert 0 <= s.n_steps * s.step - duration < DAY
+
+
+def test_a_step_far_from_the_scenarios_is_warned_about_once_accepted(capsys):
+    args = cli.parser().parse_args(["run", "--step", "6h", "--stop", "30d"])
+    cli.load(args)
+    assert capsys.readouterr().err == ""
+    args = cli.parser().parse_args(["run", "--step", "1h", "--stop", "30d"])
+    assert cli.load(args).step == 3600.0
+    assert "0.0417 times the scenario's step (1d)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("signal", ["history", "constant", "series"])
+def test_the_demands_volume_without_its_samples_is_the_sum_of_its_samples(
+        monkeypatch, signal):
+    """Beyond SAMPLES_AT_ONCE the volume is computed without the samples (a history's
+    step means telescope); it must be the sum of them."""
+    s = load_scenario("scenario-1")
+    from reservoir.production import load_production
+    production = load_production()
+    row = s.demand[0]
+    if signal == "constant":
+        row = type(row)(signal="constant", value=-123.4, scale=1.0)
+    elif signal == "series":
+        row = type(row)(signal="series", times=(0.0, 3 * YEAR, 9 * YEAR),
+                        values=(-50.0, -200.0, -10.0), scale=0.7)
+    n, step = 5000, 0.5 * DAY
+    sampled = signals.demand_volume((row,), production, s.start, step, n)
+    monkeypatch.setattr(signals, "SAMPLES_AT_ONCE", 999)
+    unsampled = signals.demand_volume((row,), production, s.start, step, n)
+    assert unsampled == pytest.approx(sampled, rel=1e-12)
+
+
+def test_history_cut_short_reports_no_count_for_a_window_it_does_not_cover(fmu_dir):
+    r = cosim.simulate("history", stop="5y", fmus=fmu_dir)
+    assert r.summary["events_dec1991_jan2023"] is None
+
+
+def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
+        capsys, tmp_path, monkeypatch, fmu_dir):
+    code, err = _main(capsys, "run", "--set", "plant.nope=1", "--out", str(tmp_path / "run"))
+    assert code == 1 and "not a parameter" in err
+    assert not (tmp_path / "run").exists()
+    out = tmp_path / "made" / "run"
+    code, err = _main(capsys, "run", "--stop", "1d", "--out", str(out))
+    assert code == 1 and f"its folder {tmp_path / 'made'} does not exist" in err
+    monkeypatch.chdir(tmp_path)  # the default results/NAME is made with its parent
+    code, err = _main(capsys, "run", "--stop", "2d", "--no-plots", "--quiet", "--fmus",
+                      str(fmu_dir), "--set", "plant.compressibility=6e-10")
+    assert code == 0, err
+    assert "replacing" not in err
+    code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--quiet", "--fmus",
+                      str(fmu_dir), "--set", "plant.compressibility=6e-10")
+    assert code == 0 and "cosim: replacing the results of an earlier run in results/" \
+        "scenario-1/" in err
+    summary = json.loads((tmp_path / "results" / "scenario-1" / "summary.json").read_text())
+    assert summary["overrides"] == {"plant.compressibility": 6e-10}
+    assert summary["plant_parameters"]["compressibility"] == 6e-10
+    assert summary["versions"]["numpy"] == np.__version__
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("controller.l=0.5", "--set controller.l=0.5: the controller cannot be built: l must"),
+    ("controller.K1=1", "--set controller.K1=1: K1 is an array of 6 values (K1[1] .. K1[6]):"
+                        " set each element, controller.K1[i]=VALUE"),
+    ("controller.gamma1_mx=1", "not a parameter of the controller FMU; did you mean "
+                               "gamma1_max"),
+])
+def test_a_refused_setting_names_what_the_user_typed(capsys, setting, message):
+    code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--set", setting)
+    assert code == 1 and message in err and "scenario-1.toml" not in err
+
+
+def test_controller_settings_for_a_run_without_controller_are_refused(capsys):
+    code, err = _main(capsys, "run", "history", "--stop", "1d", "--set", "controller.l=-0.5")
+    assert code == 1 and "a history scenario runs the plant alone" in err
+
+
+def test_the_api_names_itself_and_an_unknown_unit_lists_the_columns():
+    with pytest.raises(ScenarioError, match=r"^simulate\(\): duration: expected a positive"):
+        cosim.simulate(stop=-1)
+    with pytest.raises(ScenarioError, match=r"^simulate\(\): ordering: expected one of"):
+        cosim.simulate(ordering="jac")
+    from cosim.table import Table
+    with pytest.raises(KeyError, match=r"no column 'nope' \(columns: time, x"):
+        Table(["time", "x"], ["s", "1"], np.zeros((1, 2))).unit("nope")
