@@ -7,7 +7,9 @@ metrics. This tree against another commit, each in its own git worktree, interle
 
 The empty function has fmi2DoStep's signature and is called through ctypes as the real
 one is (compiled here with cc). The FMUs are each tree's own, built before the timing.
-Prints each pair, the medians [us a step] and the median of the pair ratios.
+Prints each pair, the medians [us a step], the median of the pair ratios and the ratio of
+the fastest runs (this VM's speed flips between two levels about 2x apart from one
+process to the next: the fastest of each tree are taken at the same level).
 """
 from __future__ import annotations
 
@@ -94,10 +96,13 @@ def main(argv=None) -> None:
     this = statistics.median(p[0] for p in pairs)
     that = statistics.median(p[1] for p in pairs)
     ratio = statistics.median(p[0] / p[1] for p in pairs)
+    fastest = (min(p[0] for p in pairs), min(p[1] for p in pairs))
     load = os.getloadavg()
     print(f"\nthe master alone (empty fmi2DoStep), scenario 1, 31 y, H = 1 d: "
           f"{head} {this:.2f} us a step, {args.commit} {that:.2f} us; ratio {ratio:.3f} "
-          f"(median of {args.repeat} pairs; load average {load[0]:.2f})")
+          f"(median of {args.repeat} pairs); fastest {fastest[0]:.2f} against "
+          f"{fastest[1]:.2f} us, ratio {fastest[0] / fastest[1]:.3f} (load average "
+          f"{load[0]:.2f})")
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@ runs taken side by side compare.
 
 The other commit is checked out in a temporary git worktree and run from there (its own
 code first on the path, its own FMUs, built once before the timing); both runs use the
-user's spin-up cache, warmed by one run each first. Prints each pair, the medians and the
-median of the pair ratios (this tree / the other).
+user's spin-up cache, warmed by one run each first. Prints each pair, the medians, the
+median of the pair ratios (this tree / the other) and the ratio of the fastest runs: this
+VM's speed flips between two levels about 2x apart from one process to the next, and the
+fastest of each tree is the one taken at the same level.
 """
 from __future__ import annotations
 
@@ -70,9 +72,11 @@ def main(argv=None) -> None:
         print(f"   {this:6.2f} s against {that:6.2f} s wall (CPU {this_cpu:5.2f} against "
               f"{that_cpu:5.2f} s)   ratio {this / that:.2f}")
     for what, i in (("wall", 0), ("CPU", 1)):
+        this_min, that_min = min(p[0][i] for p in timed), min(p[1][i] for p in timed)
         print(f"   {what}: medians {statistics.median(p[0][i] for p in timed):.2f} s against "
               f"{statistics.median(p[1][i] for p in timed):.2f} s; median ratio "
-              f"{statistics.median(p[0][i] / p[1][i] for p in timed):.2f}")
+              f"{statistics.median(p[0][i] / p[1][i] for p in timed):.2f}; fastest "
+              f"{this_min:.2f} against {that_min:.2f} s, ratio {this_min / that_min:.2f}")
 
 
 if __name__ == "__main__":

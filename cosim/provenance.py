@@ -8,10 +8,17 @@ def provenance(s: Scenario) -> dict:
     """What a summary records of how the run was made: the FMU parameters set outside
     the scenario's file (``--set``, ``set=``) with their values, every parameter the
     scenario gives the FMUs, and the versions of the packages that computed it."""
+    import fmpy
+    import numpy
+    import scipy
+    import skfem
+    versions = {"numpy": numpy.__version__, "scipy": scipy.__version__,
+                "scikit-fem": getattr(skfem, "__version__", None),
+                "fmpy": fmpy.__version__}
+    # the installed distributions' metadata (6 ms each here): pythonfmu is not imported
+    # by a run, and this package has no __version__ of its own
     from importlib.metadata import PackageNotFoundError, version
-    versions = {}
-    for package in ("induced-seismicity-cosim", "numpy", "scipy", "scikit-fem", "fmpy",
-                    "pythonfmu"):
+    for package in ("induced-seismicity-cosim", "pythonfmu"):
         try:
             versions[package] = version(package)
         except PackageNotFoundError:
