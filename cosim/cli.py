@@ -30,10 +30,10 @@ class Progress:
             self.first = (time.perf_counter(), done)
         start, done0 = self.first
         rate = (done - done0) / (time.perf_counter() - start) if done > done0 else 0.0
-        eta = (total - done) / rate if rate else float("nan")
+        eta = f"ETA {(total - done) / rate:5.1f} s" if rate else "ETA    ... "  # no rate yet
         filled = int(30 * done / total)
         print(f"\r{self.label} [{'#' * filled}{'.' * (30 - filled)}] {100 * done / total:5.1f}% "
-              f"ETA {eta:5.1f} s", end="", file=sys.stderr, flush=True)
+              f"{eta}", end="", file=sys.stderr, flush=True)
         if done >= total:
             print(file=sys.stderr)
 
@@ -307,9 +307,9 @@ def cmd_ssp(args) -> int:
     scenario = load(args)
     if scenario.kind != "closed-loop":
         raise ValueError(f"{scenario.name}: only closed-loop scenarios make an SSP")
-    from .fmus import ALL
     _checked(scenario)
-    _fmus_ready(args, ALL)
+    _fmus_ready(args, None, scenario.geometry)  # the plant and controller for it
+    _fmus_ready(args, ("ScenarioSignals",))  # which knows no geometry
     exp = write_ssp(scenario, Path(args.out), args.fmus, build=False)
     print(f"{args.out}: {scenario.name}, {exp['steps']} steps of {exp['step']:g} s")
     print(f"  run it: {_ecos_command()}simulate --path {args.out} --stopTime "
@@ -525,8 +525,8 @@ def cmd_report(args) -> int:
             raise ValueError(f"{option} {folder}: no {name} there (cosim study "
                              f"{option[2:]} writes it)")
     n = report(out, args.fmus, _levels(args.levels), not args.no_study,
-               workers=args.workers, progress=not args.quiet, optimal=optimal,
-               frontier=frontier, robustness=robustness)
+               workers=args.workers, progress=not args.quiet and sys.stderr.isatty(),
+               optimal=optimal, frontier=frontier, robustness=robustness)
     total = sum(n["costs_s"].values())
     print(f"report in {out}/report.md ({total:.0f} s; figures beside it)")
     return 0
@@ -559,6 +559,46 @@ def cmd_list(args) -> int:
         description = tomllib.loads(Path(path).read_text()).get("description", "")
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
         print(f"{name:{width}s}  {description}{mark}")
+    return 0
+
+
+def cmd_cache(args) -> int:
+    """The spin-up and optimal-schedule caches: list them, or clear them."""
+    import shutil
+
+    from .cache import default_cache_dir
+    from .feedforward import optimal_cache_dir
+    folders = {"spin-up": default_cache_dir(), "optimal": optimal_cache_dir()}
+    total_n = total_bytes = 0
+    for kind, folder in folders.items():
+        entries = sorted(folder.iterdir()) if folder.is_dir() else []
+        sizes = [sum(f.stat().st_size for f in e.rglob("*") if f.is_file()) if e.is_dir()
+                 else e.stat().st_size for e in entries]
+        total_n, total_bytes = total_n + len(entries), total_bytes + sum(sizes)
+        if args.action == "list":
+            print(f"{kind}: {folder} ({len(entries)} entries, {sum(sizes) / 1e6:.1f} MB)")
+            for e, size in zip(entries, sizes):
+                when = time.strftime("%Y-%m-%d %H:%M", time.localtime(e.stat().st_mtime))
+                print(f"  {e.name[:40]:40s} {size / 1e6:8.2f} MB  {when}")
+        else:
+            for e in entries:
+                shutil.rmtree(e) if e.is_dir() else e.unlink()
+    if args.action == "clear":
+        print(f"removed {total_n} entries ({total_bytes / 1e6:.1f} MB); the next run spins "
+              f"up again")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from .scenario import builtin_scenarios
+    builtins = builtin_scenarios()
+    if args.name not in builtins:
+        import difflib
+        close = difflib.get_close_matches(args.name, list(builtins), n=1)
+        hint = f"did you mean {close[0]}? " if close else ""
+        raise ValueError(f"{args.name!r} is not a built-in scenario; {hint}(cosim list "
+                         f"names them: {', '.join(builtins)})")
+    sys.stdout.write(builtins[args.name].read_text())
     return 0
 
 
@@ -727,6 +767,14 @@ def parser() -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="list the built-in scenarios")
     ls.set_defaults(func=cmd_list)
 
+    ca = sub.add_parser("cache", help="list or clear the spin-up and optimal-schedule caches")
+    ca.add_argument("action", choices=["list", "clear"], nargs="?", default="list")
+    ca.set_defaults(func=cmd_cache)
+
+    sh = sub.add_parser("show", help="print a built-in scenario's TOML (to copy and edit)")
+    sh.add_argument("name", help="a name from cosim list")
+    sh.set_defaults(func=cmd_show)
+
     rf = sub.add_parser("reference", help="compare the built FMUs with their reference "
                                           "results (the regression guard of each FMU folder)")
     rf.add_argument("--update", action="store_true",
@@ -852,6 +900,10 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
         _remove_made_folders()
         print(f"cosim: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return Interrupted(signum).exit_code
+    except BrokenPipeError:  # stdout closed by its reader (cosim cache | head): not an error
+        import os  # to say, and the interpreter's last flush would fail on it too
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except Exception as exc:
         if args is not None and args.debug:
             raise

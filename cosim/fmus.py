@@ -54,13 +54,14 @@ def packages() -> dict:
             "ScenarioSignals": s.PACKAGES}
 
 
-def stale(fmu_dir: Path, names=ALL) -> list[str]:
-    """The FMUs of ``names`` that a build would (re)write: missing, or their sources
-    changed since."""
+def stale(fmu_dir: Path, names=ALL, geometry=None) -> list[str]:
+    """The FMUs of ``names`` (for ``geometry``, in its folder ``fmu_dir``) that a build
+    would (re)write: missing, or their sources changed since."""
     from fmi_facade.build import fingerprint
     shipped = packages()
-    return [n for n in names if not is_current(Path(fmu_dir) / f"{n}.fmu",
-                                               fingerprint(shipped[n], extra=n))]
+    return [n for n in names
+            if not is_current(Path(fmu_dir) / f"{model_identifier(n, geometry)}.fmu",
+                              fingerprint(shipped[n], extra=_build_extra(n, geometry)))]
 
 
 def _build_extra(name: str, geometry=None) -> str:
@@ -116,11 +117,13 @@ def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None,
                geometry=None) -> list[Path]:
     """Build what is stale; ``announce(text)`` hears what is built and how long it took."""
     if geometry is not None and geometry_dir(fmu_dir, geometry) != Path(fmu_dir):
-        names = [n for n in names if n != "ScenarioSignals"]
+        names = [n for n in names if n != "ScenarioSignals"]  # it knows no geometry
         fmu_dir = geometry_dir(fmu_dir, geometry)
         b = builders()
-        if announce:
-            announce(f"building the FMUs for {Path(geometry).name} in {fmu_dir} (if stale)")
+        todo = list(names) if force else stale(fmu_dir, names, geometry)
+        if todo and announce:
+            announce(f"building {', '.join(todo)} for {Path(geometry).name} in {fmu_dir} "
+                     f"(once, and after the sources change) ...")
         return [b[n](fmu_dir, force=force, geometry=geometry) for n in names]
     todo = list(names) if force else stale(fmu_dir, names)
     if todo and announce:

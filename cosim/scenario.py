@@ -431,20 +431,25 @@ class _Reader:
             ranges[name] = float(value)
         return ranges
 
-    def path_field(self, key: str) -> str | None:
-        """A file named in the scenario, relative to the scenario file's folder."""
+    def path_field(self, key: str, shipped: dict[str, Path] | None = None) -> str | None:
+        """A file named in the scenario, relative to the scenario file's folder, or by
+        one of the ``shipped`` names (a file of this package)."""
         value = self.get(self.data, key, key, str, None)
         if value is None:
             return None
+        if shipped and value in shipped:
+            return str(shipped[value].resolve())
         path = (self.path.parent / value).resolve()
         if not path.is_file():
-            raise self.error(key, f"no such file {value!r} (looked for {path})")
+            names = f"; or one of the shipped: {', '.join(shipped)}" if shipped else ""
+            raise self.error(key, f"no such file {value!r} (looked for {path}){names}")
         return str(path)
 
     def geometry(self) -> str | None:
         """The geometry file, read and meshed (level 0) now: its errors, the mesh's
         included, then name this field and the entry."""
-        path = self.path_field("geometry")
+        from reservoir.geometry import shipped_geometries
+        path = self.path_field("geometry", shipped_geometries())
         if path is not None:
             from reservoir.geometry import load_geometry
             from reservoir.mesh import build_mesh

@@ -34,11 +34,10 @@ import fmpy
 import numpy as np
 
 from plant_fmu.fmu import INITIAL_STATE_FILE
-from reservoir.regions import output_regions
 from signals_fmu.fmu import TABLE_FILE, signal_names
 
 from . import closed_loop
-from .fmus import locate_fmus
+from .fmus import CLOSED_LOOP, locate_fmus
 from .scenario import Scenario
 from .spinup import spin_up_fmu
 
@@ -85,10 +84,19 @@ def _parameters(component, values: dict, variables):
 def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) -> dict:
     """Write the SSP; returns the experiment (start, stop, step) for running it."""
     setup = closed_loop.prepare(scenario)
-    plant_fmu, controller_fmu, signals_fmu = locate_fmus(
-        fmu_dir, build, ("ReservoirPlant", "SuperTwistingController", "ScenarioSignals"))
+    # a scenario's own geometry has its own plant and controller; the signals FMU has
+    # none, only the sizes of its table
+    plant_fmu, controller_fmu = locate_fmus(fmu_dir, build, CLOSED_LOOP,
+                                            geometry=scenario.geometry)
+    (signals_fmu,) = locate_fmus(fmu_dir, build, ("ScenarioSignals",))
+    m_u, n = setup.regions.m - 1, setup.regions.n
+    carried = {v.name for v in fmpy.read_model_description(str(signals_fmu)).modelVariables}
+    missing = [v for v in signal_names(m_u, n) if v not in carried]
+    if missing:  # before the spin-up
+        raise ValueError(f"{scenario.name}: its geometry has {m_u} towns and {n} wells, but "
+                         f"the signals FMU is sized for the installed geometry (no "
+                         f"{missing[0]}); no SSP for this geometry")
     spin = spin_up_fmu(plant_fmu, setup, baseline=False)
-    m_u, n = output_regions().m - 1, output_regions().n
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     schedule = None
     if scenario.feedforward.on:
@@ -125,7 +133,7 @@ def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) 
                                    {"name": name, "source": f"resources/{path.name}",
                                     "type": "application/x-fmu-sharedlibrary"})
             _parameters(component, values, _connectors(component, path))
-        wiring = closed_loop.connections(m_u, output_regions().n) + [
+        wiring = closed_loop.connections(m_u, n) + [
             closed_loop.Connection(f"signals.{v}", f"controller.{v}")
             for v in signal_names(m_u, n)]
         node = SubElement(system, "ssd:Connections")

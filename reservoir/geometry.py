@@ -32,6 +32,12 @@ import numpy as np
 from .toml_text import describe
 
 DEFAULT_GEOMETRY = Path(__file__).parent / "data" / "groningen.toml"
+
+
+def shipped_geometries() -> dict[str, Path]:
+    """The geometries this package ships, by name (``groningen``, ``groningen-core``): a
+    scenario names one so, and a copy of it anywhere still finds it."""
+    return {p.stem: p for p in sorted(DEFAULT_GEOMETRY.parent.glob("*.toml"))}
 #: the most nodes a level-0 mesh may have (the default file's has about 250): a tiny
 #: edge_length made the mesher run for minutes, or fail with "Maximum allowed size
 #: exceeded", naming no entry

@@ -142,3 +142,16 @@ def test_the_api_names_itself_and_an_unknown_unit_lists_the_columns():
     from cosim.table import Table
     with pytest.raises(KeyError, match=r"no column 'nope' \(columns: time, x"):
         Table(["time", "x"], ["s", "1"], np.zeros((1, 2))).unit("nope")
+
+
+def test_show_prints_a_builtin_that_runs_from_anywhere_once_copied(capsys, tmp_path):
+    code = cli.main(["show", "scenario-1-feasible"])
+    text = capsys.readouterr().out
+    assert code == 0 and 'geometry = "groningen-core"' in text
+    copy = tmp_path / "elsewhere" / "mine.toml"
+    copy.parent.mkdir()
+    copy.write_text(text.replace('name = "scenario-1-feasible"', 'name = "mine"'))
+    mine, builtin = load_scenario(copy), load_scenario("scenario-1-feasible")
+    assert mine.geometry == builtin.geometry and mine.geometry.endswith("groningen-core.toml")
+    code, err = _main(capsys, "show", "scenario-1-feasable")
+    assert code == 1 and "did you mean scenario-1-feasible?" in err

@@ -102,11 +102,18 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
             assert np.all(np.abs(a - b) <= tol), (instance, v, np.max(np.abs(a - b)))
 
 
-def test_fmpy_reads_the_ssp(fmu_dir, tmp_path):
+@pytest.mark.parametrize("name", ["scenario-1", "scenario-1-feasible"])
+def test_fmpy_reads_the_ssp(name, fmu_dir, tmp_path):
+    """The feasible scenarios name their own geometry, whose FMUs (and the spun-up state
+    the plant reads) are their own: the SSP failed on them after its spin-up."""
     from fmpy.ssp.ssd import read_ssd
-    s = load_scenario("scenario-1").with_options(duration=30 * 86400.0)
+
+    from cosim.closed_loop import prepare
+    s = load_scenario(name).with_options(duration=30 * 86400.0)
     write_ssp(s, tmp_path / "s.ssp", fmu_dir)
     ssd = read_ssd(str(tmp_path / "s.ssp"))
     assert [c.name for c in ssd.system.elements] == ["plant", "controller", "signals"]
-    # y_u, y_R, Q, and the signals: r_u, r_R, D[1..2] and Q_ff[1..29]
-    assert len(ssd.system.connections) == 5 + 1 + 29 + 8 + 29
+    # y_u, y_R, Q, and the signals: r_u, r_R, D[1..2] and Q_ff[1..n]
+    regions = prepare(s).regions
+    m_u, n = regions.m - 1, regions.n
+    assert len(ssd.system.connections) == m_u + 1 + n + (m_u + 1 + 2) + n
