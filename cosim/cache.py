@@ -6,8 +6,8 @@ much as the closed loop. :class:`SpinUpCache` keeps them in a folder, one file p
 The key is the sha256 of everything they depend on: the engine and the plant FMU's
 identity (:func:`cosim.fmus.fmu_identity`, the one a checkpointed run records; the
 in-process model's sources otherwise), the numpy and scipy versions, every plant
-parameter, the geometry digest, the production data, the spin-up flag and step, t0, H
-and n.
+parameter, the geometry digest, the production data, the spin-up flag and step, t0 and H;
+not n: an entry serves every run up to its baseline's length.
 A hit returns bitwise what a fresh spin-up would (a test asserts it): the state is the
 FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
 
@@ -56,8 +56,9 @@ def spin_up_key(setup, engine: str, plant_fmu: Path | None) -> str:
            "production": hashlib.sha256(np.asarray(p.years).tobytes()
                                         + np.asarray(p.bcm_per_year).tobytes()).hexdigest(),
            "spin_up": s.spin_up, "spin_up_step": s.spin_up_step, "t0": setup.t0,
-           "seismicity_start": s.seismicity_start,
-           "step": setup.step, "n_steps": setup.n_steps}
+           "seismicity_start": s.seismicity_start, "step": setup.step}
+    # not the number of steps: a run's baseline is the first rows of a longer one's (the
+    # same steps from the same state), so --stop does not spin up again (SpinUpCache.get)
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
@@ -78,10 +79,13 @@ class SpinUpCache:
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.spinup"
 
-    def get(self, key: str) -> SpinUp | None:
+    def get(self, key: str, n_steps: int | None = None) -> SpinUp | None:
+        """The entry, its baseline cut to ``n_steps`` (a miss if it is shorter)."""
         try:
             items = state_blob.decode(self._path(key).read_bytes(), _KIND, _VERSION)
             meta = json.loads(items["meta"].tobytes())
+            if n_steps is not None and len(items["baseline"]) < n_steps + 1:
+                raise ValueError("a shorter run's baseline")
         except (OSError, ValueError, KeyError):
             self.misses += 1
             return None
@@ -90,7 +94,8 @@ class SpinUpCache:
             state = items["state"].tobytes()
         elif meta["state"] == "model":
             state = PlantState(items["u"].copy(), items["R"].copy(), meta["events"])
-        baseline = Table(BASELINE_COLUMNS, BASELINE_UNITS, items["baseline"].copy())
+        rows = items["baseline"] if n_steps is None else items["baseline"][:n_steps + 1]
+        baseline = Table(BASELINE_COLUMNS, BASELINE_UNITS, rows.copy())
         self.hits += 1
         return SpinUp(meta["outputs_t0"], state, baseline, 0.0)
 

@@ -116,6 +116,12 @@ def geometry_dir(fmu_dir: Path, geometry=None) -> Path:
 def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None,
                geometry=None) -> list[Path]:
     """Build what is stale; ``announce(text)`` hears what is built and how long it took."""
+    try:
+        Path(fmu_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # one line, not pathlib's chain of each missing parent
+        raise OSError(f"{fmu_dir}: cannot make the FMU folder ({exc.strerror or exc}); "
+                      f"name a writable one (--fmus DIR, fmus=DIR) or set XDG_CACHE_HOME") \
+            from None
     if geometry is not None and geometry_dir(fmu_dir, geometry) != Path(fmu_dir):
         names = [n for n in names if n != "ScenarioSignals"]  # it knows no geometry
         fmu_dir = geometry_dir(fmu_dir, geometry)

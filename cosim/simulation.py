@@ -49,7 +49,7 @@ from .fmus import locate_fmus
 from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
 from .metrics import LoopMetrics, PressureLimits
-from .observers import Dispatch, Observer, Recorder, RunInfo
+from .observers import Dispatch, Observer, ProgressObserver, Recorder, RunInfo
 from .provenance import provenance
 from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -72,9 +72,15 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
              ordering: str | None = None, record_every: int | None = None,
              set: dict | None = None, observers=(), cache=None,
              fmus: str | Path | None = None, build: bool = True, record: bool = True,
-             blas_threads: int | None = 1) -> Result:
+             blas_threads: int | None = 1, progress=False) -> Result:
+    """``progress``: True for a bar on stderr, or a callable ``(done, total)`` called
+    about 200 times over the run."""
     s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
                       record_every=record_every, set=set)
+    if progress:
+        from .progress import Progress
+        bar = progress if callable(progress) else Progress(s.name, True)
+        observers = [*observers, ProgressObserver(bar)]
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if s.kind == "history":
@@ -223,7 +229,7 @@ def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
     if cache is not None:
         from .cache import spin_up_key
         key = spin_up_key(setup, engine, plant_path)
-        hit = cache.get(key)
+        hit = cache.get(key, setup.n_steps)
         if hit is not None:
             return hit
     spin = spin_up_fmu(plant_path, setup) if engine == "fmu" else spin_up_pure(setup)

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 SUBCOMMANDS = ["build", "run", "resume", "ssp", "sweep", "plot", "list", "reference", "validate",
-               "convergence"]
+               "convergence", "show", "cache"]
 
 
 def cosim(*args, cwd=None, env=None):

@@ -155,3 +155,34 @@ def test_show_prints_a_builtin_that_runs_from_anywhere_once_copied(capsys, tmp_p
     assert mine.geometry == builtin.geometry and mine.geometry.endswith("groningen-core.toml")
     code, err = _main(capsys, "show", "scenario-1-feasable")
     assert code == 1 and "did you mean scenario-1-feasible?" in err
+
+
+def test_cache_lists_and_clears_what_runs_kept(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    from cosim.cache import default_cache_dir
+    from cosim.feedforward import optimal_cache_dir
+    default_cache_dir().mkdir(parents=True)
+    (default_cache_dir() / ("a" * 64 + ".spinup")).write_bytes(b"x" * 1000)
+    (optimal_cache_dir() / "optimal-b").mkdir(parents=True)
+    (optimal_cache_dir() / "optimal-b" / "optimum.json").write_text("{}")
+    assert cli.main(["cache"]) == 0
+    listed = capsys.readouterr().out
+    assert "spin-up: " in listed and "(1 entries" in listed and "a" * 40 in listed
+    assert "optimal: " in listed and "optimal-b" in listed
+    assert cli.main(["cache", "clear"]) == 0
+    assert "removed 2 entries" in capsys.readouterr().out
+    assert list(default_cache_dir().iterdir()) == list(optimal_cache_dir().iterdir()) == []
+
+
+def test_simulate_reports_progress_and_an_unwritable_fmu_folder_in_one_line(
+        tmp_path, monkeypatch, fmu_dir):
+    seen = []
+    cosim.simulate(stop="20d", fmus=fmu_dir, progress=lambda done, total: seen.append(
+        (done, total)))
+    assert seen[-1] == (20, 20) and len(seen) >= 2
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker / "cache"))
+    with pytest.raises(OSError, match="cannot make the FMU folder") as err:
+        cosim.simulate(stop="2d")
+    assert err.value.__suppress_context__ and "XDG_CACHE_HOME" in str(err.value)

@@ -83,6 +83,20 @@ def test_a_cache_hit_gives_bitwise_the_fresh_run(short_scenario, fmu_dir, tmp_pa
     _same(pure[0], pure[1])
 
 
+def test_a_shorter_run_is_served_by_a_longer_runs_entry(short_scenario, fmu_dir, tmp_path):
+    """--stop changes the number of steps, not the spin-up: the baseline of the shorter
+    run is the first rows of the longer one's, bit for bit; a longer run is a miss."""
+    cache = SpinUpCache(tmp_path / "cache")
+    cosim.simulate(short_scenario, fmus=fmu_dir, cache=cache)
+    shorter = short_scenario.with_options(duration=100 * 86400.0)
+    _same(cosim.simulate(shorter, fmus=fmu_dir), cosim.simulate(shorter, fmus=fmu_dir,
+                                                                 cache=cache))
+    assert (cache.misses, cache.hits) == (1, 1)
+    cosim.simulate(short_scenario.with_options(duration=400 * 86400.0), fmus=fmu_dir,
+                   cache=cache)
+    assert cache.misses == 2
+
+
 def test_a_corrupted_cache_entry_is_a_miss(short_scenario, fmu_dir, tmp_path):
     cache = SpinUpCache(tmp_path / "cache")
     fresh = cosim.simulate(short_scenario, fmus=fmu_dir, cache=cache)
