@@ -30,6 +30,10 @@ from .files import replacing
 from .forked import split
 
 MAX_POINTS = 1200  # the figures are 8 in at 120 dpi: ~960 pixels across
+#: the regions' shares in events.png: none of the three curves' colours (C0-C2), and no
+#: grey or brown, which two thin dashed lines made indistinguishable
+REGION_COLOURS = ["tab:red", "tab:purple", "tab:pink", "tab:olive", "tab:cyan", "navy",
+                  "darkorange", "black"]
 
 
 def _pyplot():
@@ -168,17 +172,27 @@ def _outputs(out_dir, data, year, name, regions=None) -> Path:
     m_u = len(data.matching("plant.y_u"))
     refs = np.column_stack([data[f"controller.r_u[{i + 1}]"] for i in range(m_u)]) \
         if controlled else None
-    shared = controlled and bool(np.all(refs == refs[:, :1]))  # one dashed line, not five
-    for i, col in enumerate(data.matching("plant.y_u")):
-        line, = ax_u.plot(year, data[col] / MPA, label=regions.names[i])
-        if controlled and not shared:
-            ax_u.plot(year, refs[:, i] / MPA, "--", lw=0.8, color=line.get_color())
+    # one black dashed line where the towns' references differ by under 1 % of their
+    # range: five coloured dashes on one path hid under the curve that tracks them
+    spread = float(np.max(refs.max(axis=1) - refs.min(axis=1))) if controlled else 0.0
+    shared = controlled and spread <= 0.01 * float(np.ptp(refs))
+    lines = [ax_u.plot(year, data[col] / MPA, lw=1.6, label=regions.names[i])[0]
+             for i, col in enumerate(data.matching("plant.y_u"))]
+    # the references after every curve, on top of them: drawn beside each curve they lay
+    # under the next town's, and a town far from its reference could not be read off
+    if controlled and not shared:
+        for i, line in enumerate(lines):
+            ax_u.plot(year, refs[:, i] / MPA, ls=(0, (4, 2)), lw=1.1, color=line.get_color(),
+                      zorder=3)
     if shared:
-        ax_u.plot(year, refs[:, 0] / MPA, "k--", lw=1, label="reference (every town)")
+        within = f", within {spread / MPA:.2g} MPa" if spread else ""
+        ax_u.plot(year, refs[:, 0] / MPA, "k--", lw=1.2, zorder=3,
+                  label=f"reference (every town{within})")
     ax_u.set_ylabel("region pressure [MPa]")
     ax_u.set_title(f"{name}: town pressures (solid) and their references (dashed)"
                    if controlled else f"{name}: town pressures, open loop")
-    ax_u.legend(ncol=5, fontsize=8)
+    _headroom(ax_u, 0.28)
+    ax_u.legend(ncol=3, fontsize=8, loc="upper center")
     ax_r.plot(year, data["plant.y_R[1]"] * SECONDS_PER_YEAR,
               label=f"SR of region {regions.names[-1]}")
     if controlled:
@@ -187,6 +201,13 @@ def _outputs(out_dir, data, year, name, regions=None) -> Path:
     ax_r.set_xlabel("year")
     ax_r.legend()
     return _save(fig, out_dir / "outputs.png")
+
+
+def _headroom(ax, share: float) -> None:
+    """The y range widened by ``share`` above the data: a band for the legend there,
+    which otherwise covered the curves' peaks."""
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high + share * (high - low))
 
 
 def _wells(out_dir, data, year, name, regions=None) -> Path:
@@ -238,9 +259,15 @@ def _error_norm(out_dir, data, year, summary) -> Path:
     e_u = np.column_stack([data.full(f"plant.y_u[{i + 1}]")
                            - data.full(f"controller.r_u[{i + 1}]") for i in range(m_u)])
     sigma_R = data.full(f"controller.sigma[{m_u + 1}]")  # the controller's scaled SR error
-    norm = data.drawn(np.sqrt(np.sum(e_u**2, axis=1) + sigma_R**2) / MPA)
+    full = np.sqrt(np.sum(e_u**2, axis=1) + sigma_R**2) / MPA
+    norm = data.drawn(full)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(year, np.maximum(norm, 1e-12))
+    # the axis from the run after its first point: the start is tracked exactly (sigma =
+    # 0 at t0), and its floor stretched the axis by 8-10 decades below the error band
+    after = full[1:][full[1:] > 0]
+    if after.size:
+        ax.set_ylim(bottom=0.5 * float(after.min()))
     ax.set_ylabel("||sigma|| [MPa]")
     ax.set_xlabel("year")
     ax.set_title(f"{summary['scenario']}: error norm, H = {summary['step_s'] / 3600:g} h, "
@@ -265,15 +292,19 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     for i, (region, n) in enumerate(by_region.items()):
         col = f"plant.events_region[{i + 1}]"
         if col in data.table.names:
-            ax.plot(year, data.drawn(data.full(col) - data.full(col)[0]), lw=0.8,
-                    ls=(0, (4, 1 + i % 3)),
+            ax.plot(year, data.drawn(data.full(col) - data.full(col)[0]), lw=1.0,
+                    ls=(0, (4, 1 + i % 3)), color=REGION_COLOURS[i % len(REGION_COLOURS)],
                     label=f"share of {region} ({n:.1f})")
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set_ylabel("cumulative events")
     ax.set_xlabel("year")
     ax.set_title(f"{summary['scenario']}: cumulative events, whole reservoir and each "
                  f"region's share")
-    ax.legend(fontsize=7, ncol=2)
+    # a decade and a half above the largest count: the legend's band, where on the curves
+    # (upper left) it hid the uncontrolled count's rise and (lower right) the shares
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high * 40)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
     return _save(fig, out_dir / "events.png")
 
 
