@@ -514,9 +514,15 @@ def cmd_report(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .result import Result
     folder = Path(args.results)
-    for path in Result.load(folder).plot(folder):
+    from .sweep import HEADER
+    if (folder / HEADER).is_file():  # a sweep's folder
+        from .sweep import replot
+        paths = replot(folder)
+    else:
+        from .result import Result
+        paths = Result.load(folder).plot(folder)
+    for path in paths:
         print(path)
     return 0
 

@@ -131,8 +131,10 @@ def _recorded_scenario(out: Path, run: dict) -> tuple[Scenario, Scenario]:
         raise CheckpointError(f"{where}: no readable scenario (no {exc.args[0]!r})") from None
     except (AttributeError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{where}: no readable scenario ({exc})") from None
-    # every value comes from run.json now, whatever file or --set it came from first
-    checked = replace(scenario, source=str(where), overridden=())
+    # every value comes from run.json now, whatever file or --set it came from first; the
+    # overrides stay marked (the summary records them), their errors naming run.json
+    checked = replace(scenario, source=str(where),
+                      overridden=tuple((key, str(where)) for key, _ in scenario.overridden))
     try:
         if checked.kind != "closed-loop":
             raise ScenarioError(f"{where}: kind: only closed-loop runs are checkpointed")

@@ -148,14 +148,16 @@ class _View:
 MARGINS_IN = dict(left=0.85, right=0.2, bottom=0.55, top=0.35)
 
 
-def _save(fig, path: Path) -> Path:
-    """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file."""
+def _save(fig, path: Path, layout: bool = True) -> Path:
+    """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file.
+    ``layout``: the fixed margins of a column of panels (False: the caller's)."""
     w, h = fig.get_size_inches()
     m = MARGINS_IN
     # the panels share the year axis: between them only the upper panel's legend, none
     # of its tick labels
-    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w,
-                        bottom=m["bottom"] / h, top=1 - m["top"] / h, hspace=0.08)
+    if layout:
+        fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w,
+                            bottom=m["bottom"] / h, top=1 - m["top"] / h, hspace=0.08)
     try:
         with replacing(path, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=120)

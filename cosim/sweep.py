@@ -356,6 +356,22 @@ def write_table(out: Path, records: list[dict]) -> None:
                        + ["" if held is None else int(bool(held))])
 
 
+def replot(out: Path) -> list[Path]:
+    """The sweep's figures again, from the samples its folder holds."""
+    from .sweep_plots import plot_sweep
+    out = Path(out)
+    try:
+        header = json.loads((out / HEADER).read_text())
+        scenario = scenario_from_json(header["scenario"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SweepError(f"{out / HEADER}: not a sweep's header ({exc})") from None
+    done = _read_done(out / SAMPLES)
+    records = [done[i] for i in sorted(done)]
+    if not records:
+        raise SweepError(f"{out / SAMPLES}: no samples to plot")
+    return plot_sweep(out, records, scenario, METRICS)
+
+
 def summarise(records: list[dict]) -> dict:
     ok = [r for r in records if "error" not in r]
     pick = lambda k: np.array([r[k] for r in ok if r.get(k) is not None], float)

@@ -28,7 +28,11 @@ def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir
     assert "controller.Q[29]" in names and "controller.D[1]" in names
     assert units[names.index("controller.Q[1]")] == "m3/s"
     assert len(lines) == 2 + 61
-    assert len(names) == 71  # as docs/user-guide.md says
+    import re
+    from pathlib import Path
+    guide = (Path(__file__).parent.parent / "docs" / "user-guide.md").read_text()
+    said = re.search(r"(\d+) columns for the\s+paper's scenarios", guide)
+    assert said and len(names) == int(said.group(1))  # what the guide says, from a run
     assert units[names.index("plant.area_below")] == "m2"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "scenario-1" and summary["steps"] == 60
