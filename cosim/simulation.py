@@ -211,6 +211,11 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
         steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch))
     loop_wall = time.perf_counter() - loop_wall
     summary = _summary(setup, metrics, spin, engine, start.storage)
+    if engine == "fmu":  # what a checkpoint's run.json records of them, too
+        from .fmus import fmu_identity
+        summary["fmus"] = {name: fmu_identity(path, name, scenario.geometry) for name, path
+                           in (("ReservoirPlant", plant_path),
+                               ("SuperTwistingController", controller_path))}
     if schedule is not None:
         from .open_loop import design_figures
         summary["feedforward_design"] = design_figures(schedule.summary)

@@ -263,7 +263,7 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
                            {Path(p).name for p in packages} | {"pythonfmu"},
                            f"resources/{script.name}")
         partial = out_dir / f".{model_identifier}.fmu.partial"
-        with zipfile.ZipFile(raw) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+        with zipfile.ZipFile(raw) as src, _Reproducible(partial) as dst:
             for item in src.infolist():
                 name = item.filename
                 if name in ("modelDescription.xml", FINGERPRINT_ENTRY, GEOMETRY_ENTRY,
@@ -287,19 +287,70 @@ def build_fmu(facade_module: str, model_identifier: str, packages: list[Path], o
             dst.writestr(GEOMETRY_ENTRY, geometry_digest + "\n")
             if geometry_raw is not None:
                 dst.writestr(GEOMETRY_FILE_ENTRY, geometry_raw)
+            for name, data in _compiled(private.modules).items():
+                dst.writestr(name, data)
         partial.replace(target)  # atomic: a reader never sees half an FMU
     return target
 
 
-def _compiled(entry: str, source: bytes) -> tuple[str, bytes]:
-    """The ``__pycache__`` entry of a shipped module, compiled for this Python (the one
-    the FMU is built for): an FMU is extracted afresh for every run, so without it every
-    run compiled the FMU's modules again (0.18 s of a 2.5 s ``cosim run``, measured
-    2026-12-22). Checked against the source's hash, not its time, which extraction sets."""
-    from importlib.util import cache_from_source, source_hash
-    code = compile(source, entry, "exec", dont_inherit=True)
-    from importlib._bootstrap_external import _code_to_hash_pyc
-    return cache_from_source(entry), bytes(_code_to_hash_pyc(code, source_hash(source), True))
+class _Reproducible:
+    """An FMU archive whose bytes depend on its entries alone: written in name order, each
+    with one fixed time and mode, so two builds of the same sources are the same file
+    (zipfile stamps every entry with the time of the build, and pythonfmu's order is
+    that of its folder walk). ``write`` and ``writestr`` as :class:`zipfile.ZipFile`'s."""
+
+    DATE_TIME = (2020, 1, 1, 0, 0, 0)
+
+    def __init__(self, path: Path):
+        self.path, self.entries = path, {}
+
+    def __enter__(self):
+        return self
+
+    def writestr(self, name: str, data: bytes | str) -> None:
+        self.entries[name] = data.encode() if isinstance(data, str) else bytes(data)
+
+    def write(self, path: Path, name: str) -> None:
+        self.writestr(name, Path(path).read_bytes())
+
+    def __exit__(self, kind, exc, tb):
+        if kind is not None:
+            return
+        with zipfile.ZipFile(self.path, "w", zipfile.ZIP_DEFLATED) as archive:
+            for name in sorted(self.entries):
+                info = zipfile.ZipInfo(name, self.DATE_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
+                archive.writestr(info, self.entries[name])
+
+
+_COMPILE = """
+import pickle, sys
+from importlib._bootstrap_external import _code_to_hash_pyc
+from importlib.util import cache_from_source, source_hash
+sources = pickle.load(sys.stdin.buffer)
+out = {cache_from_source(name): bytes(_code_to_hash_pyc(
+    compile(source, name, "exec", dont_inherit=True), source_hash(source), True))
+    for name, source in sorted(sources.items())}
+sys.stdout.buffer.write(pickle.dumps(out))
+"""
+
+
+def _compiled(sources: dict[str, bytes]) -> dict[str, bytes]:
+    """The ``__pycache__`` entries of the shipped modules, compiled for this Python (the
+    one the FMU is built for): an FMU is extracted afresh for every run, so without them
+    every run compiled the FMU's modules again (0.18 s of a 2.5 s ``cosim run``, measured
+    2026-12-22). Checked against the source's hash, not its time, which extraction sets.
+    Compiled in a fresh interpreter with a fixed hash seed: the bytecode of a set literal
+    follows the string hashes, which differ from process to process, and so did the
+    FMU's bytes (4 of its modules, between two builds)."""
+    import os
+    import pickle
+    import subprocess
+    env = dict(os.environ, PYTHONHASHSEED="0")
+    done = subprocess.run([sys.executable, "-I", "-c", _COMPILE], input=pickle.dumps(sources),
+                          capture_output=True, env=env, check=True)
+    return pickle.loads(done.stdout)
 
 
 class _Private:
@@ -309,6 +360,8 @@ class _Private:
 
     def __init__(self, name: str, packages: set[str], script: str):
         self.name, self.packages, self.script = name, packages, script
+        #: {entry: source} of the private modules, for their bytecode (:func:`_compiled`)
+        self.modules: dict[str, bytes] = {}
 
     def entry(self, name: str, data: bytes) -> tuple[str, bytes]:
         parts = name.split("/")
@@ -319,11 +372,11 @@ class _Private:
             data = rewrite_imports(data.decode("utf-8"), self.packages, self.name).encode()
         return name, data
 
-    def write(self, archive: zipfile.ZipFile, name: str, data: bytes) -> None:
-        """``name`` into the FMU, with its bytecode if it is one of the private modules."""
+    def write(self, archive, name: str, data: bytes) -> None:
+        """``name`` into the FMU; a private module's source is kept for its bytecode."""
         archive.writestr(name, data)
         if name.startswith(f"resources/{self.name}/") and name.endswith(".py"):
-            archive.writestr(*_compiled(name, data))
+            self.modules[name] = data
 
     def package(self) -> tuple[str, bytes]:
         return (f"resources/{self.name}/__init__.py",

@@ -115,6 +115,9 @@ def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
     assert summary["overrides"] == {"plant.compressibility": 6e-10}
     assert summary["plant_parameters"]["compressibility"] == 6e-10
     assert summary["versions"]["numpy"] == np.__version__
+    from cosim.fmus import fmu_identity
+    assert summary["fmus"]["ReservoirPlant"] == fmu_identity(
+        fmu_dir / "ReservoirPlant.fmu", "ReservoirPlant")
 
 
 @pytest.mark.parametrize("setting, message", [

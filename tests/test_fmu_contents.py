@@ -39,3 +39,19 @@ def test_every_shipped_module_has_its_current_bytecode(plant_fmu_path, controlle
                 assert int.from_bytes(data[4:8], "little") == 0b11
                 assert data[8:16] == source_hash(z.read(module)), module
                 assert sys.implementation.cache_tag in pyc
+
+
+def test_two_builds_of_the_same_sources_are_the_same_bytes(tmp_path):
+    """Reproducible FMUs: entries in name order with one fixed time, bytecode compiled
+    with a fixed hash seed. Each build in its own process, with its own string hashes."""
+    import os
+    import subprocess
+    script = ("import sys\nfrom plant_fmu.build import build_plant_fmu\n"
+              "from controller_fmu.build import build_controller_fmu\n"
+              "build_plant_fmu(sys.argv[1], force=True)\n"
+              "build_controller_fmu(sys.argv[1], force=True)\n")
+    for seed, folder in (("1", "a"), ("2", "b")):
+        subprocess.run([sys.executable, "-c", script, str(tmp_path / folder)], check=True,
+                       env=dict(os.environ, PYTHONHASHSEED=seed), capture_output=True)
+    for name in ("ReservoirPlant.fmu", "SuperTwistingController.fmu"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
