@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import closed_loop
+from .forked import in_child
 from .inprocess import inprocess_columns, run_inprocess
 from .observers import Dispatch, RunInfo
 from .scenario import Scenario
@@ -62,7 +63,9 @@ def mesh_convergence(scenario: Scenario, levels: list[int], progress=None):
     """(rows, printable table); rows as returned by :func:`run_level`."""
     rows = []
     for level in sorted(levels):
-        rows.append(run_level(scenario, level))
+        # each level in a child that a signal ends at once: a fine level's factorisation
+        # is one native call of a minute, which held Ctrl-C until it returned
+        rows.append(in_child(lambda: run_level(scenario, level)))
         if progress:
             r = rows[-1]
             progress(f"level {level}: {r['elements']} elements done")

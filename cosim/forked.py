@@ -89,6 +89,45 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
     return results
 
 
+def in_child(job: Callable[[], object]) -> object:
+    """``job()`` run in a forked child, its result returned here: for work whose single
+    native call runs long (a factorisation at a fine mesh level took over 60 s, with
+    SIGINT and SIGTERM held until it returned). The parent waits in a read, which a
+    signal interrupts at once; it then kills the child (SIGKILL: the job writes no
+    file, and a child inside that call would not see a SIGTERM either) and reaps it.
+    Where the system cannot fork, or refuses a process, the job runs here."""
+    if not can_fork():
+        return job()
+    read_end, write_end = os.pipe()
+
+    def child():
+        os.close(read_end)
+        with open(write_end, "wb") as out:
+            try:
+                out.write(pickle.dumps((True, job())))
+            except Exception as exc:
+                out.write(pickle.dumps((False, f"{type(exc).__name__}: {exc}")))
+    try:
+        pid = fork(child)
+    except OSError:
+        os.close(read_end)
+        os.close(write_end)
+        return job()
+    os.close(write_end)
+    try:
+        with open(read_end, "rb") as answer:
+            data = answer.read()
+    except BaseException:
+        os.kill(pid, signal.SIGKILL)
+        raise
+    finally:
+        _, status = os.waitpid(pid, 0)
+    ok, value = pickle.loads(data) if data else (False, f"the child ended ({status})")
+    if not ok:
+        raise ChildFailed(value)
+    return value
+
+
 def _terminated(signum, frame):
     raise SystemExit(1)
 

@@ -226,3 +226,52 @@ def test_a_signal_inside_an_fmi_call_still_waits_for_the_call_to_return(plant_fm
                 time.sleep(0.005)
         assert inside and returned
         fmu.step(86400.0, 86400.0)  # the instance took no exception: it still steps
+
+
+_LONG_NATIVE_LEVEL = '''
+import hashlib, os, pathlib
+import cosim.convergence as convergence
+
+
+def _one_long_native_call(scenario, level):
+    pathlib.Path(os.environ["COSIM_TEST_LEVEL"]).touch()
+    # one C call of minutes that checks no signal, as a fine level's factorisation is
+    hashlib.pbkdf2_hmac("sha256", b"x", b"y", 10**9)
+    raise AssertionError("not interrupted")
+
+
+convergence.run_level = _one_long_native_call
+'''
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_long_native_call_ends_convergence_at_once(tmp_path, signum):
+    """A mesh level runs in a child that the signal ends: in the process, a level-5
+    factorisation held SIGINT and SIGTERM for over 60 s. Timed: responsiveness, not
+    speed."""
+    (tmp_path / "sitecustomize.py").write_text(_LONG_NATIVE_LEVEL)
+    marker = tmp_path / "level"
+    env = dict(os.environ, COSIM_TEST_LEVEL=str(marker),
+               PYTHONPATH=os.pathsep.join([str(tmp_path)] + sys.path))
+    proc = subprocess.Popen(_cosim() + ["convergence", "--levels", "0-1", "--stop", "30d"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    deadline = time.monotonic() + 60
+    while not marker.exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.01)
+    time.sleep(0.3)  # inside the call
+    children = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+                .read_text().split()]
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    try:
+        _, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("the command waited for the native call to end")
+    assert time.monotonic() - sent < 5, time.monotonic() - sent
+    assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], err
+    assert err.strip().splitlines() == [f"cosim: interrupted ({signal.Signals(signum).name})"]
+    assert children and not any(Path(f"/proc/{pid}").exists() for pid in children)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cosim.files import partial_of, replacing
-from cosim.forked import ChildFailed, can_fork, split
+from cosim.forked import ChildFailed, can_fork, in_child, split
 
 pytestmark = pytest.mark.skipif(not can_fork(), reason="fork on Linux only")
 
@@ -92,3 +92,13 @@ def test_a_sigterm_that_lands_in_a_callback_still_stops_the_child(tmp_path, capf
         split([lambda: 1, drawing])
     assert list(tmp_path.iterdir()) == []
     assert "Exception ignored" not in capfd.readouterr().err
+
+
+def test_a_job_in_a_child_returns_its_result_or_its_reason():
+    assert in_child(lambda: (os.getpid(), np.arange(3)))[0] != os.getpid()
+    assert np.array_equal(in_child(lambda: np.arange(3)), np.arange(3))
+
+    def bad():
+        raise ValueError("level 7 is not a level")
+    with pytest.raises(ChildFailed, match="ValueError: level 7 is not a level"):
+        in_child(bad)
