@@ -384,6 +384,11 @@ def cmd_study(args) -> int:
         else:
             print(f"  {p['Q_max_m3_per_s']:12g} {p['events']:8.1f} {p['events_sr_region']:22.2f}"
                   f" {_g(p['pressure_error_max_MPa']):>12} {p['well_rate_max_m3_per_s']:8.3g}")
+    ref = st.get("reference")
+    if ref:  # the paper-literal run the figure draws as its dash-dotted line
+        told = f"failed: {ref['error']}" if ref.get("error") else (
+            f"{ref['events']:8.1f} events, e max {_g(ref['pressure_error_max_MPa'])} MPa")
+        print(f"  reference, {ref['scenario']} without a limit: {told}")
     print(f"results in {out}/ (study.json, rate-limit.png)")
     return 0
 
@@ -577,16 +582,22 @@ def cmd_cache(args) -> int:
 
 
 def cmd_show(args) -> int:
+    sys.stdout.write(builtin_text(args.name))
+    return 0
+
+
+def builtin_text(name: str) -> str:
+    """The TOML of the built-in scenario ``name``; an unknown name is refused with the
+    closest and the list."""
     from .scenario import builtin_scenarios
     builtins = builtin_scenarios()
-    if args.name not in builtins:
+    if name not in builtins:
         import difflib
-        close = difflib.get_close_matches(args.name, list(builtins), n=1)
+        close = difflib.get_close_matches(name, list(builtins), n=1)
         hint = f"did you mean {close[0]}? " if close else ""
-        raise ValueError(f"{args.name!r} is not a built-in scenario; {hint}(cosim list "
+        raise ValueError(f"{name!r} is not a built-in scenario; {hint}(cosim list "
                          f"names them: {', '.join(builtins)})")
-    sys.stdout.write(builtins[args.name].read_text())
-    return 0
+    return builtins[name].read_text()
 
 
 def cmd_validate(args) -> int:

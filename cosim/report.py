@@ -25,6 +25,9 @@ import numpy as np
 
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
+from .files import replacing
+from .plots import _pyplot
+
 LITERAL = ("scenario-1", "scenario-2")
 FEASIBLE = ("scenario-1-feasible", "scenario-2-feasible")
 
@@ -235,17 +238,15 @@ def _convergence(out: Path, levels) -> dict:
             "sigma_ratio": [r["sigma"] / fine["sigma"] for r in rows]}
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _save(fig, path: Path) -> None:
+    """As the run's figures: drawn to a partial file and renamed, so an interrupted
+    report leaves no half figure."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _pyplot().close(fig)
+    try:
+        with replacing(path, keep_suffix=True) as partial:
+            fig.savefig(partial, dpi=110)
+    finally:
+        _pyplot().close(fig)
 
 
 # ----- report.md -----------------------------------------------------------------------------

@@ -330,24 +330,33 @@ class _Reader:
                  "weights", "references", "geometry", "production", "sweep", "seismicity",
                  "feedforward"}
         self.only(d, "", known)
-        kind = self.get(d, "kind", "kind", str, "closed-loop", KINDS)
-        start = self.get(d, "start", "start", dt.date)
-        if isinstance(start, dt.datetime):
-            start = start.date()
-        common = dict(
-            name=self.get(d, "name", "name", str, self.path.stem),
-            description=self.get(d, "description", "description", str, ""),
-            source=str(self.path), kind=kind, start_date=start,
-            duration=self.duration(d, "duration", "duration"),
-            step=self.duration(d, "step", "step", "1d"),
-            record_every=self.get(d, "record_every", "record_every", int, 1),
-            plant=self.parameters("plant"),
-            geometry=self.geometry(),
-            production=self.production(),
-            seismicity_start=self.get(self.table("seismicity", ("start",)), "start",
-                                      "seismicity.start", str, "background",
-                                      SEISMICITY_STARTS),
-        )
+        # the fields every kind has, each read whatever the others' errors: a missing
+        # start hid a bad step, and the user fixed one a run
+        fields = dict(
+            kind=lambda: self.get(d, "kind", "kind", str, "closed-loop", KINDS),
+            start_date=lambda: self.get(d, "start", "start", dt.date),
+            name=lambda: self.get(d, "name", "name", str, self.path.stem),
+            description=lambda: self.get(d, "description", "description", str, ""),
+            duration=lambda: self.duration(d, "duration", "duration"),
+            step=lambda: self.duration(d, "step", "step", "1d"),
+            record_every=lambda: self.get(d, "record_every", "record_every", int, 1),
+            plant=lambda: self.parameters("plant"),
+            geometry=self.geometry,
+            production=self.production,
+            seismicity_start=lambda: self.get(self.table("seismicity", ("start",)), "start",
+                                              "seismicity.start", str, "background",
+                                              SEISMICITY_STARTS))
+        common, errors = {"source": str(self.path)}, []
+        for key, read in fields.items():
+            try:
+                common[key] = read()
+            except ScenarioError as exc:
+                errors.append(str(exc).removeprefix(f"{self.path}: "))
+        if errors:
+            raise ScenarioError(f"{self.path}: " + "; ".join(errors))
+        if isinstance(common["start_date"], dt.datetime):
+            common["start_date"] = common["start_date"].date()
+        kind = common["kind"]
         if kind == "history":
             s = Scenario(**common, spin_up=False)
         elif kind == "open-loop":

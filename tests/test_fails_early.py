@@ -189,3 +189,12 @@ def test_simulate_reports_progress_and_an_unwritable_fmu_folder_in_one_line(
     with pytest.raises(OSError, match="cannot make the FMU folder") as err:
         cosim.simulate(stop="2d")
     assert err.value.__suppress_context__ and "XDG_CACHE_HOME" in str(err.value)
+
+
+def test_a_scenario_file_reports_every_bad_common_field_at_once(tmp_path):
+    text = "\n".join(line for line in cli.builtin_text("scenario-1").splitlines()
+                     if not line.startswith("start")).replace('step = "1d"', 'step = "1q"')
+    (tmp_path / "mine.toml").write_text(text)
+    with pytest.raises(ScenarioError, match=r"mine.toml: start: missing; step: invalid "
+                                            r"duration '1q'"):
+        load_scenario(tmp_path / "mine.toml")

@@ -53,6 +53,8 @@ def test_rate_limit_study_runs_on_dask(tmp_path, fmu_dir):
     assert high["well_rate_max_m3_per_s"] <= 1.0 + 1e-9
     assert abs(high["balance_gap_Mm3"]) < 1e-9  # W = 1 kept under the limit
     assert (out / "rate-limit.png").stat().st_size > 10_000
+    ref = st["reference"]  # the paper-literal run, in the printout as in the figure
+    assert f"reference, scenario-1 without a limit: {ref['events']:8.1f} events" in r.stdout
 
 
 @pytest.mark.long
