@@ -183,11 +183,21 @@ def test_a_signal_during_the_w_search_ends_the_run_at_once(tmp_path, signum):
                                         str(tmp_path / "out")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=env)
+    _wait_for(marker, proc)  # then well inside SLSQP
+    _ends_at_once(proc, signum, "the run waited for the W search to end")
+
+
+def _wait_for(marker: Path, proc) -> None:
+    """Until the command has touched ``marker``, and 0.3 s more."""
     deadline = time.monotonic() + 60
     while not marker.exists():
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
         time.sleep(0.01)
-    time.sleep(0.3)  # well inside SLSQP
+    time.sleep(0.3)
+
+
+def _ends_at_once(proc, signum, waited: str) -> None:
+    """``signum`` ends the command within 5 s, with its exit code and one line."""
     sent = time.monotonic()
     proc.send_signal(signum)
     try:
@@ -195,7 +205,7 @@ def test_a_signal_during_the_w_search_ends_the_run_at_once(tmp_path, signum):
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
-        pytest.fail("the run waited for the W search to end")
+        pytest.fail(waited)
     assert time.monotonic() - sent < 5, time.monotonic() - sent
     assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], err
     assert err.strip().splitlines() == [f"cosim: interrupted ({signal.Signals(signum).name})"]
@@ -256,22 +266,8 @@ def test_a_signal_during_a_long_native_call_ends_convergence_at_once(tmp_path, s
     proc = subprocess.Popen(_cosim() + ["convergence", "--levels", "0-1", "--stop", "30d"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=env)
-    deadline = time.monotonic() + 60
-    while not marker.exists():
-        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
-        time.sleep(0.01)
-    time.sleep(0.3)  # inside the call
+    _wait_for(marker, proc)  # then inside the call
     children = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
                 .read_text().split()]
-    sent = time.monotonic()
-    proc.send_signal(signum)
-    try:
-        _, err = proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        pytest.fail("the command waited for the native call to end")
-    assert time.monotonic() - sent < 5, time.monotonic() - sent
-    assert proc.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], err
-    assert err.strip().splitlines() == [f"cosim: interrupted ({signal.Signals(signum).name})"]
+    _ends_at_once(proc, signum, "the command waited for the native call to end")
     assert children and not any(Path(f"/proc/{pid}").exists() for pid in children)
