@@ -69,9 +69,6 @@ class _Port:
     def push(self) -> None:
         self.inputs.set()
 
-    def stepper(self, gauss_seidel: bool) -> "_Stepper":
-        return _Stepper(self, gauss_seidel)
-
 
 class _Stepper:
     """One instance's share of a step as one call, its FMI functions bound to their
@@ -80,22 +77,16 @@ class _Stepper:
     is checked as :meth:`FmuInstance.fast` checks it (a status worse than Warning, or an
     error logged under OK)."""
 
-    __slots__ = ("port", "sources", "external", "array", "set", "do_step", "get",
-                 "messages", "instance", "gauss_seidel")
+    __slots__ = ("instance", "sources", "external", "array", "set", "do_step", "get",
+                 "messages")
 
-    def __init__(self, port: _Port, gauss_seidel: bool):
-        self.port, self.instance = port, port.instance
-        self.sources, self.external = port.sources, port.external
+    def __init__(self, port: _Port):
+        self.instance, self.sources, self.external = port.instance, port.sources, port.external
         self.array = port.inputs.array if port.inputs is not None else None
         self.set = port.inputs.bound("fmi2SetReal") if port.inputs is not None else None
         self.get = port.outputs.bound("fmi2GetReal")
         self.do_step = self.instance.bound("fmi2DoStep")
         self.messages = self.instance.messages
-        self.gauss_seidel = gauss_seidel
-
-    def _checked(self, what: str, status: int, before: int) -> None:
-        if status > 1 or len(self.messages) != before:
-            self.instance._check(what, status, before)
 
     def push(self, ext) -> None:
         a, messages = self.array, self.messages
@@ -106,21 +97,21 @@ class _Stepper:
         before = len(messages)
         status = self.set()
         if status > 1 or len(messages) != before:
-            self._checked("fmi2SetReal", status, before)
+            self.instance._check("fmi2SetReal", status, before)
 
     def step(self, t: float, h: float) -> None:
         messages = self.messages
         before = len(messages)
         status = self.do_step(t, h, 1)  # noSetFMUStatePriorToCurrentPoint = fmi2True
         if status > 1 or len(messages) != before:
-            self._checked("fmi2DoStep", status, before)
+            self.instance._check("fmi2DoStep", status, before)
 
     def pull(self) -> None:
         messages = self.messages
         before = len(messages)
         status = self.get()
         if status > 1 or len(messages) != before:
-            self._checked("fmi2GetReal", status, before)
+            self.instance._check("fmi2GetReal", status, before)
 
     def __call__(self, t: float, h: float, ext) -> None:
         """Gauss-Seidel: inputs, step, outputs."""
@@ -257,7 +248,7 @@ class Master:
 
         if first == 0:
             record(0)
-        steppers = [p.stepper(self.ordering == "gauss-seidel") for p in ports]
+        steppers = [_Stepper(p) for p in ports]
         if self.ordering == "jacobi":
             for k in range(first, grid.n):
                 t, h = times[k], steps[k]
