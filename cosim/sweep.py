@@ -88,8 +88,11 @@ def _fmu_folder(fmus: dict[str, bytes]):
     """The FMUs as files for one task, in a folder removed when the task ends. A folder
     kept for the worker process's lifetime was never removed (and a worker that the
     cluster's close kills runs no clean-up): a sweep left one per worker, 0.85 MB each.
-    Writing them costs milliseconds; a sample takes seconds."""
-    folder = Path(tempfile.mkdtemp(prefix="cosim-sweep-fmus-"))
+    Writing them costs milliseconds; a sample takes seconds. The name carries the
+    worker's pid: a worker killed inside a task (Ctrl-C ends the cluster) cannot remove
+    its folder, so each task first removes those of processes that are gone."""
+    _remove_orphans(Path(tempfile.gettempdir()))
+    folder = Path(tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-"))
     try:
         for name, blob in fmus.items():
             (folder / name).parent.mkdir(parents=True, exist_ok=True)  # per-geometry FMUs
@@ -97,6 +100,23 @@ def _fmu_folder(fmus: dict[str, bytes]):
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+_FOLDER_PREFIX = "cosim-sweep-fmus-"
+
+
+def _remove_orphans(tmp: Path) -> None:
+    """The FMU folders of sweep workers that no longer run."""
+    for folder in tmp.glob(f"{_FOLDER_PREFIX}*-*"):
+        pid = folder.name[len(_FOLDER_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:  # gone (a PermissionError: alive, another user's)
+            shutil.rmtree(folder, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def _fmu_bundle(scenario: Scenario, fmu_dir: Path, build: bool) -> dict[str, bytes]:

@@ -134,6 +134,14 @@ def test_run_history_and_list(tmp_path, fmu_dir):
         ["history", "scenario-1", "scenario-1-feasible", "scenario-1-feedforward",
          "scenario-1-optimal", "scenario-2", "scenario-2-feasible", "scenario-2-feedforward",
          "scenario-2-optimal"]
+    # and the user guide names every one (scenario-N-... for both numbers)
+    from pathlib import Path
+    guide = (Path(__file__).parent.parent / "docs" / "user-guide.md").read_text()
+    listed = guide[guide.index("**`cosim list`**"):].split("\n\n", 1)[0]
+    for line in r.stdout.splitlines():
+        name = line.split()[0]
+        assert f"`{name}`" in listed or f"`{name.replace('1', 'N').replace('2', 'N')}`" \
+            in listed, name
 
 
 @pytest.mark.parametrize("args,message", [

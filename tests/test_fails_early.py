@@ -59,6 +59,15 @@ def test_calendar_durations_at_a_day_are_run(duration):
     assert 0 <= s.n_steps * s.step - duration < DAY
 
 
+def test_a_step_that_runs_a_little_past_the_duration_is_said(capsys):
+    cli.load(cli.parser().parse_args(["run", "--step", "2y"]))
+    assert "16 steps of 2y run to 32y, 1y beyond the duration" in capsys.readouterr().err
+    cli.load(cli.parser().parse_args(["run", "--stop", "1mo"]))  # 0.56 d of 30.4 d: 1.8 %
+    assert "beyond the duration" in capsys.readouterr().err
+    cli.load(cli.parser().parse_args(["run", "--stop", "1y"]))  # 0.75 d of 365.25 d
+    assert capsys.readouterr().err == ""
+
+
 def test_a_step_far_from_the_scenarios_is_warned_about_once_accepted(capsys):
     args = cli.parser().parse_args(["run", "--step", "6h", "--stop", "30d"])
     cli.load(args)

@@ -59,3 +59,4 @@ def test_plot_of_a_folder_that_is_no_sweep_says_so(tmp_path, capsys):
     (tmp_path / HEADER).write_text("{}")
     assert cli.main(["plot", str(tmp_path)]) == 1
     assert "not a sweep's header" in capsys.readouterr().err
+
