@@ -10,6 +10,7 @@ from importlib.util import cache_from_source, source_hash
 
 import fmpy
 import numpy as np
+import pytest
 
 from controller_fmu.table import default_weights
 
@@ -41,6 +42,7 @@ def test_every_shipped_module_has_its_current_bytecode(plant_fmu_path, controlle
                 assert sys.implementation.cache_tag in pyc
 
 
+@pytest.mark.long  # four builds, 13 s: CI runs it
 def test_two_builds_of_the_same_sources_are_the_same_bytes(tmp_path):
     """Reproducible FMUs: entries in name order with one fixed time, bytecode compiled
     with a fixed hash seed. Each build in its own process, with its own string hashes."""

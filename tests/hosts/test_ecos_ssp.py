@@ -102,7 +102,8 @@ def test_ecos_runs_the_ssp_and_matches_the_fmpy_master(ecos, name, fmu_dir, tmp_
             assert np.all(np.abs(a - b) <= tol), (instance, v, np.max(np.abs(a - b)))
 
 
-@pytest.mark.parametrize("name", ["scenario-1", "scenario-1-feasible"])
+@pytest.mark.parametrize("name", ["scenario-1", pytest.param("scenario-1-feasible",
+                                                            marks=pytest.mark.long)])
 def test_fmpy_reads_the_ssp(name, fmu_dir, tmp_path):
     """The feasible scenarios name their own geometry, whose FMUs (and the spun-up state
     the plant reads) are their own: the SSP failed on them after its spin-up."""

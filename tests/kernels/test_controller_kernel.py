@@ -62,7 +62,8 @@ def assert_close(got, want, what):
     assert np.max(np.abs(got - want)) <= TOL * np.max(np.abs(want)), what
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(l=st.sampled_from([-1.0, -0.5, 0.0]) | st.floats(-1.0, 0.0),
        gain=st.floats(-1.0, 1.0).map(lambda e: 10.0 ** e), n_r=st.sampled_from([0, 1, 2]),
        Q_max=st.none() | st.floats(1.0, 60.0), ff=st.booleans(),

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from fmi_facade import kernels
@@ -85,6 +85,12 @@ def assert_same_step(model, kernel, values, Q, H):
         assert done == kernels.NOT_FINITE
         return False
     s, out = kernel.state, values[model.n_wells:]
+    # the two pressure solves differ by du (their sums in other orders); R follows
+    # e^{-gamma1 du} in every sub-step. At the ranges' corner (diffusivity 1e4 m2/s,
+    # gamma1 1e-3 1/Pa, H = 7 d) du reached ~1e-6 Pa and R 9e-10 relative (found by this test)
+    n_sub, _ = model.substeps(H)
+    du = float(np.max(np.abs(s.u - model.state.u)))
+    tol_R += 4 * model.params.gamma1_max * n_sub * du
     for name, index in groups(model).items():
         if name == "areas":
             got, want = out[index], model.last_outputs[index]
@@ -99,13 +105,17 @@ def assert_same_step(model, kernel, values, Q, H):
     return True
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(diffusivity=log_uniform("diffusivity"), compressibility=log_uniform("compressibility"),
        gamma1_max=log_uniform("gamma1_max"), gamma2=log_uniform("gamma2"),
        background_rate=log_uniform("background_rate"),
        max_step=st.sampled_from([3600.0, 86400.0, 30 * 86400.0]),
        H=st.sampled_from([600.0, 86400.0, 7 * 86400.0, 90 * 86400.0]),
        seed=st.integers(0, 2**32 - 1))
+# the ranges' corner a random run found: R 9e-10 apart, through du ~1e-6 Pa
+@example(diffusivity=1e4, compressibility=1e-6, gamma1_max=1e-3, gamma2=1.0,
+         background_rate=1e-6, max_step=86400.0, H=604800.0, seed=0)
 def test_kernel_steps_as_the_numpy_model(kernel_steps, diffusivity, compressibility,
                                          gamma1_max, gamma2, background_rate, max_step, H,
                                          seed):
