@@ -195,23 +195,29 @@ def _history(out: Path, fmus: Path) -> dict:
 def _enorm_figure(path: Path, results, label: str) -> None:
     plt = _pyplot()
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
+    floor = np.inf
     for r in results:
         m_u = len(r.table.matching("plant.y_u"))
         e_u = np.column_stack([r[f"plant.y_u[{i + 1}]"] - r[f"controller.r_u[{i + 1}]"]
                                for i in range(m_u)])
         norm = np.sqrt(np.sum(e_u**2, axis=1) + r[f"controller.sigma[{m_u + 1}]"] ** 2) / MPA
         a.semilogy(r.years, np.maximum(norm, 1e-9), lw=0.8, label=r.summary["scenario"])
+        after = norm[1:][norm[1:] > 0]
+        floor = min(floor, float(after.min())) if after.size else floor
         ev = r["plant.events"] - r["plant.events"][0]
         b.plot(r.years, ev, label=f"{r.summary['scenario']} ({ev[-1]:.0f})")
     r = results[0]
     R = r.summary["background_rate_events_per_yr"]
     b.plot(r.years, R * (r.years - r.years[0]), "k--",
            label=f"no interventions, R* t ({r.summary['events_background']:.0f})")
-    a.set(ylabel="||sigma|| [MPa]", title=f"fig:enormT, {label}: error norm (top), "
+    if np.isfinite(floor):  # from the errors after t0, as error_norm.png (t0 is exact)
+        a.set_ylim(bottom=0.5 * floor)
+    a.set(ylabel="||sigma|| [MPa]", title=f"fig:enormT, {label}: error norm (top),\n"
                                            f"cumulative events, whole reservoir (bottom)")
     a.legend(fontsize=8)
     b.set(xlabel="year", ylabel="cumulative events")
     b.set_yscale("symlog", linthresh=10.0)
+    b.set_ylim(bottom=0)  # counts: the symlog's margin showed a -10 tick
     b.legend(fontsize=8)
     _save(fig, path)
 
