@@ -82,6 +82,32 @@ class Result:
         except (OSError, ValueError) as exc:
             raise ValueError(f"{out_dir / 'summary.json'}: cannot read a run summary "
                              f"({exc})") from None
+        problem = _summary_problem(summary)
+        if problem:  # the figures read these: a bare KeyError or TypeError otherwise
+            raise ValueError(f"{out_dir / 'summary.json'}: not a run summary ({problem})")
         baseline = out_dir / "baseline.csv"
         return cls(Table.from_csv(out_dir / "results.csv"), summary, None,
                    Table.from_csv(baseline) if baseline.exists() else None)
+
+
+#: what the figures read of a summary, by kind
+_NEEDED = {"history": ("scenario",),
+           "open-loop": ("scenario", "step_s", "events", "events_uncontrolled",
+                         "events_background", "background_rate_events_per_yr"),
+           "closed-loop": ("scenario", "step_s", "ordering", "events", "events_uncontrolled",
+                           "events_background", "background_rate_events_per_yr")}
+
+
+def _summary_problem(summary) -> str | None:
+    if not isinstance(summary, dict):
+        return f"expected a JSON object, got {type(summary).__name__}"
+    kind = summary.get("kind")
+    if kind not in _NEEDED:
+        return f"kind {kind!r} is none of {', '.join(_NEEDED)}"
+    for key in ("start_time_s",) + _NEEDED[kind]:
+        if key not in summary:
+            return f"no {key!r}"
+    if isinstance(summary["start_time_s"], bool) or \
+            not isinstance(summary["start_time_s"], (int, float)):
+        return f"start_time_s is {summary['start_time_s']!r}, not a number"
+    return None

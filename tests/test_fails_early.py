@@ -207,3 +207,17 @@ def test_a_scenario_file_reports_every_bad_common_field_at_once(tmp_path):
     with pytest.raises(ScenarioError, match=r"mine.toml: start: missing; step: invalid "
                                             r"duration '1q'"):
         load_scenario(tmp_path / "mine.toml")
+
+
+@pytest.mark.parametrize("summary, problem", [
+    ('{"kind": "closed-loop"}', "no 'start_time_s'"),
+    ("[1, 2]", "expected a JSON object, got list"),
+    ('{"kind": "x", "start_time_s": 0}', "kind 'x' is none of"),
+    ('{"kind": "history", "start_time_s": "0"}', "no 'scenario'"),
+])
+def test_plot_of_a_malformed_summary_is_one_line_naming_it(capsys, tmp_path, summary, problem):
+    (tmp_path / "summary.json").write_text(summary)
+    (tmp_path / "results.csv").write_text("time\ns\n0\n")
+    code, err = _main(capsys, "plot", str(tmp_path))
+    assert code == 1 and err.count("\n") == 0
+    assert f"summary.json: not a run summary ({problem}" in err
