@@ -52,12 +52,11 @@ def load(args):
         record_every=args.record_every, overrides=_set_overrides(args.set))
     if args.step:  # once the step is accepted: a refusal is one line
         _step_warning(run.step, scenario.step)
-    beyond = run.n_steps * run.step - run.duration
-    if beyond > 0.01 * run.duration:  # accepted up to GRID_OVERSHOOT, but said
+    if run.overshoot > 0.01 * run.duration:  # accepted up to GRID_OVERSHOOT, but said
         from .durations import shown_duration
         print(f"warning: {run.n_steps} steps of {shown_duration(run.step)} run to "
-              f"{shown_duration(run.n_steps * run.step)}, {shown_duration(beyond)} beyond the "
-              f"duration", file=sys.stderr)
+              f"{shown_duration(run.n_steps * run.step)}, {shown_duration(run.overshoot)} "
+              f"beyond the duration", file=sys.stderr)
     return run
 
 

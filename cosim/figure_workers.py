@@ -19,7 +19,7 @@ import signal
 import struct
 from pathlib import Path
 
-from .forked import ChildFailed, can_fork, fork
+from .forked import answer_value, answered, can_fork, fork
 
 _LENGTH = struct.Struct("<q")
 
@@ -53,11 +53,7 @@ class _Child:
                 if request is None:
                     return  # the run failed or was interrupted: nothing to draw
                 result, out_dir = pickle.loads(request)
-                try:
-                    answer = (True, plot_result(result, out_dir, processes=2))
-                except Exception as exc:
-                    answer = (False, f"{type(exc).__name__}: {exc}")
-                _send(answers, pickle.dumps(answer))
+                _send(answers, answered(lambda: plot_result(result, out_dir, processes=2)))
         self.pid = fork(serve)
         os.close(to_child_r)
         os.close(from_child_w)
@@ -71,9 +67,8 @@ class _Child:
         except BrokenPipeError:  # the child has gone: the caller draws its share
             return False
 
-    def answer(self):
-        data = _receive(self.answers)
-        return pickle.loads(data) if data else None
+    def answer(self) -> bytes | None:
+        return _receive(self.answers) or None
 
     def close(self, stop: bool) -> None:
         if stop and self.pid is not None:
@@ -126,7 +121,4 @@ class FigureWorkers:
             self.close(stop=True)
             raise
         self.close(stop=False)
-        ok, value = answer
-        if not ok:
-            raise ChildFailed(value)
-        return value
+        return answer_value(answer, "the figure process ended")

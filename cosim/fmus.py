@@ -79,6 +79,11 @@ def source_identity(name: str, geometry=None) -> str:
     return sources_digest(packages()[name], _build_extra(name, geometry))
 
 
+def fmu_identities(paths, geometry=None) -> dict[str, str]:
+    """:func:`fmu_identity` of the closed loop's FMUs at ``paths`` (plant, controller)."""
+    return {n: fmu_identity(p, n, geometry) for n, p in zip(CLOSED_LOOP, paths)}
+
+
 def fmu_identity(path: Path, name: str, geometry=None) -> str:
     """The identity of the FMU ``name`` at ``path``: :func:`source_identity` when it was
     built from the installed sources (it carries the fingerprint a build here would
@@ -122,22 +127,19 @@ def build_fmus(fmu_dir: Path, force: bool = False, names=ALL, announce=None,
         raise OSError(f"{fmu_dir}: cannot make the FMU folder ({exc.strerror or exc}); "
                       f"name a writable one (--fmus DIR, fmus=DIR) or set XDG_CACHE_HOME") \
             from None
+    own, where = {}, ""
     if geometry is not None and geometry_dir(fmu_dir, geometry) != Path(fmu_dir):
         names = [n for n in names if n != "ScenarioSignals"]  # it knows no geometry
         fmu_dir = geometry_dir(fmu_dir, geometry)
-        b = builders()
-        todo = list(names) if force else stale(fmu_dir, names, geometry)
-        if todo and announce:
-            announce(f"building {', '.join(todo)} for {Path(geometry).name} in {fmu_dir} "
-                     f"(once, and after the sources change) ...")
-        return [b[n](fmu_dir, force=force, geometry=geometry) for n in names]
-    todo = list(names) if force else stale(fmu_dir, names)
+        own, where = {"geometry": geometry}, f" for {Path(geometry).name}"
+    todo = list(names) if force else stale(fmu_dir, names, own.get("geometry"))
     if todo and announce:
-        announce(f"building {', '.join(n + '.fmu' for n in todo)} in {fmu_dir} "
+        files = ", ".join(f"{model_identifier(n, own.get('geometry'))}.fmu" for n in todo)
+        announce(f"building {files}{where} in {fmu_dir} "
                  f"(once, and after the sources change) ...")
     wall = time.perf_counter()
     b = builders()
-    paths = [b[n](fmu_dir, force=force) for n in names]
+    paths = [b[n](fmu_dir, force=force, **own) for n in names]
     if todo and announce:
         announce(f"built in {time.perf_counter() - wall:.1f} s")
     return paths

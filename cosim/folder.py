@@ -25,7 +25,7 @@ import numpy as np
 
 from . import checkpoint, closed_loop, output_lock
 from .checkpoint import RUN, CheckpointError
-from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identity, locate_fmus, source_identity
+from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identities, locate_fmus, source_identity
 from .observers import CsvObserver
 from .result import Result
 from .scenario import Scenario, ScenarioError, scenario_from_json
@@ -52,7 +52,7 @@ def _run_into(scenario, out, fmus, build, observers, checkpoint_every, cache) ->
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
         run = {"scenario": _with_its_weights(scenario).to_json(),
-               "fmus": _identities(paths, scenario.geometry),
+               "fmus": fmu_identities(paths, scenario.geometry),
                "production_sha256": _production_sha256(scenario),
                "checkpoint_every_s": checkpoint_every,
                "fmu_dir": str(fmus)}  # where the run took them; a resume never uses it
@@ -161,7 +161,7 @@ def _recorded_fmus(out: Path, run: dict, scenario: Scenario, fmu_dir: Path,
         if ours:
             raise
         paths = None  # the sources changed since: no FMU of the run's identity here
-    if paths is None or _identities(paths, geometry) != recorded:
+    if paths is None or fmu_identities(paths, geometry) != recorded:
         raise CheckpointError(f"{out / RUN}: the FMUs in {fmu_dir} changed since the run "
                               f"started; resume with the FMUs it started with")
 
@@ -178,10 +178,6 @@ def _complete(csv: CsvObserver, scenario: Scenario, result: Result) -> Table:
         raise CheckpointError(f"{path}: not the whole run ({len(table)} of {rows} rows); "
                               f"not renamed to results.csv")
     return table
-
-
-def _identities(paths, geometry) -> dict[str, str]:
-    return {n: fmu_identity(p, n, geometry) for n, p in zip(CLOSED_LOOP, paths)}
 
 
 def _production_sha256(scenario: Scenario) -> str | None:

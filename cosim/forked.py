@@ -60,10 +60,7 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
     def child():
         os.close(read_end)
         with open(write_end, "wb") as out:
-            try:
-                out.write(pickle.dumps((True, [job() for job in theirs])))
-            except Exception as exc:
-                out.write(pickle.dumps((False, f"{type(exc).__name__}: {exc}")))
+            out.write(answered(lambda: [job() for job in theirs]))
     try:
         pid = fork(child)
     except OSError:  # no process to spare: all of them here
@@ -81,9 +78,7 @@ def split(jobs: list[Callable[[], object]]) -> list[object]:
     finally:
         answer.close()
         _, status = os.waitpid(pid, 0)
-    ok, value = pickle.loads(data) if data else (False, f"the child ended ({status})")
-    if not ok:
-        raise ChildFailed(value)
+    value = answer_value(data, f"the child ended ({status})")
     results = [None] * len(jobs)
     results[0::2], results[1::2] = done, value
     return results
@@ -103,10 +98,7 @@ def in_child(job: Callable[[], object]) -> object:
     def child():
         os.close(read_end)
         with open(write_end, "wb") as out:
-            try:
-                out.write(pickle.dumps((True, job())))
-            except Exception as exc:
-                out.write(pickle.dumps((False, f"{type(exc).__name__}: {exc}")))
+            out.write(answered(job))
     try:
         pid = fork(child)
     except OSError:
@@ -122,7 +114,21 @@ def in_child(job: Callable[[], object]) -> object:
         raise
     finally:
         _, status = os.waitpid(pid, 0)
-    ok, value = pickle.loads(data) if data else (False, f"the child ended ({status})")
+    return answer_value(data, f"the child ended ({status})")
+
+
+def answered(job: Callable[[], object]) -> bytes:
+    """What a child sends back: ``job()``'s result, or its exception as text."""
+    try:
+        return pickle.dumps((True, job()))
+    except Exception as exc:
+        return pickle.dumps((False, f"{type(exc).__name__}: {exc}"))
+
+
+def answer_value(data: bytes, ended: str) -> object:
+    """The result that :func:`answered` sent; :class:`ChildFailed` with the child's
+    reason, or ``ended`` when it sent nothing."""
+    ok, value = pickle.loads(data) if data else (False, ended)
     if not ok:
         raise ChildFailed(value)
     return value

@@ -169,6 +169,11 @@ class Scenario:
         """Steps of exactly H that cover the duration: t_n = t0 + n H >= t0 + duration."""
         return max(1, math.ceil(self.duration / self.step - 1e-9))
 
+    @property
+    def overshoot(self) -> float:
+        """How far [s] the last communication point t_n lies beyond the duration."""
+        return self.n_steps * self.step - self.duration
+
     def with_options(self, step: float | None = None, duration: float | None = None,
                      ordering: str | None = None, record_every: int | None = None,
                      overrides: dict[str, dict] | None = None,
@@ -620,12 +625,11 @@ def _check_run_fields(s: Scenario, where: str) -> None:
         from .durations import shown_duration
         fail("step", f"the step ({shown_duration(s.step)}) is longer than the duration "
                      f"({shown_duration(s.duration)})")
-    n = max(1, math.ceil(s.duration / s.step - 1e-9))
-    if (n * s.step - s.duration) > GRID_OVERSHOOT * s.duration:
+    if s.overshoot > GRID_OVERSHOOT * s.duration:
         from .durations import shown_duration
         divides = s.duration / max(1, round(s.duration / s.step))
-        fail("step", f"{n} steps of {shown_duration(s.step)} run to "
-                     f"{shown_duration(n * s.step)}, beyond the duration of "
+        fail("step", f"{s.n_steps} steps of {shown_duration(s.step)} run to "
+                     f"{shown_duration(s.n_steps * s.step)}, beyond the duration of "
                      f"{shown_duration(s.duration)}; take a step that divides it, e.g. "
                      f"{shown_duration(divides)} ({divides:.10g} s)")
     if s.duration / s.step > MAX_STEPS:

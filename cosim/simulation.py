@@ -212,10 +212,8 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     loop_wall = time.perf_counter() - loop_wall
     summary = _summary(setup, metrics, spin, engine, start.storage)
     if engine == "fmu":  # what a checkpoint's run.json records of them, too
-        from .fmus import fmu_identity
-        summary["fmus"] = {name: fmu_identity(path, name, scenario.geometry) for name, path
-                           in (("ReservoirPlant", plant_path),
-                               ("SuperTwistingController", controller_path))}
+        from .fmus import fmu_identities
+        summary["fmus"] = fmu_identities((plant_path, controller_path), scenario.geometry)
     if schedule is not None:
         from .open_loop import design_figures
         summary["feedforward_design"] = design_figures(schedule.summary)
