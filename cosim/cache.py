@@ -93,7 +93,9 @@ class SpinUpCache:
         if meta["state"] == "bytes":
             state = items["state"].tobytes()
         elif meta["state"] == "model":
-            state = PlantState(items["u"].copy(), items["R"].copy(), meta["events"])
+            state = PlantState(items["u"].copy(), items["R"].copy(), meta["events"],
+                               *(items[k].copy() if k in items else None
+                                 for k in ("events_region", "node_events")))
         rows = items["baseline"] if n_steps is None else items["baseline"][:n_steps + 1]
         baseline = Table(BASELINE_COLUMNS, BASELINE_UNITS, rows.copy())
         self.hits += 1
@@ -108,6 +110,8 @@ class SpinUpCache:
         elif isinstance(spin.state, PlantState):
             meta.update(state="model", events=spin.state.events)
             items.update(u=spin.state.u, R=spin.state.R)
+            items.update({k: v for k in ("events_region", "node_events")
+                          if (v := getattr(spin.state, k)) is not None})
         items["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
         self._write(self._path(key), state_blob.encode(_KIND, _VERSION, items))
 

@@ -527,8 +527,14 @@ def cmd_plot(args) -> int:
     folder = Path(args.results)
     from .sweep import HEADER
     if (folder / HEADER).is_file():  # a sweep's folder
+        if args.map:
+            raise ValueError(f"{folder} is a sweep: map its samples' runs one at a time "
+                             f"(cosim run ... then cosim plot --map FOLDER)")
         from .sweep import replot
         paths = replot(folder)
+    elif args.map:
+        from .result import Result
+        paths = [Result.load(folder).plot_map(folder / "map.png")]
     else:
         from .result import Result
         paths = Result.load(folder).plot(folder)
@@ -765,6 +771,9 @@ def parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="redraw the plots of a results folder")
     pl.add_argument("results", help="folder written by cosim run")
+    pl.add_argument("--map", action="store_true",
+                    help="draw map.png instead: the regions, wells and mesh, and where the "
+                         "run's events fell against the fitted density d(x)")
     pl.set_defaults(func=cmd_plot)
 
     ls = sub.add_parser("list", help="list the built-in scenarios")

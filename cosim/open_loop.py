@@ -18,6 +18,7 @@ from reservoir.units import SECONDS_PER_YEAR
 
 from . import closed_loop, signals
 from .feedforward import schedule_of
+from .event_map import from_blob
 from .fmu_instance import FmuInstance
 from .fmus import locate_fmus
 from .master import Grid
@@ -49,7 +50,7 @@ class _Events(Observer):
 
 def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
                   build: bool = True, record: bool = True) -> Result:
-    from .simulation import _event_region_names, _spin_up
+    from .simulation import _clock_start, _event_region_names, _spin_up
     wall = time.perf_counter()
     setup = closed_loop.prepare(scenario)
     schedule = schedule_of(scenario)
@@ -70,6 +71,8 @@ def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
         steps_wall = time.perf_counter()
         run_plant_alone(master, None, schedule.Q, [events, limits, recorder, *observers], grid)
         steps_wall = time.perf_counter() - steps_wall
+        events_map = from_blob(master.export_state()["plant"], scenario.geometry,
+                               pp.refinement, _clock_start(setup), setup.t_end)
     D = signals.demand(scenario.demand, setup.production, setup.t0 + setup.t_rel[:-1],
                        setup.step)
     residual = schedule.Q @ setup.W.T - D
@@ -103,7 +106,8 @@ def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
         "wall_time_loop_s": time.perf_counter() - loop_wall, "wall_time_steps_s": steps_wall,
         "wall_time_spin_up_s": spin.wall_s, "wall_time_s": time.perf_counter() - wall,
     }
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline)
+    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline,
+                  events_map)
 
 
 def design_figures(summary: dict | None) -> dict | None:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reservoir.production import OBSERVED_EVENTS, WINDOW
+from reservoir.production import EPOCH_YEAR, OBSERVED_EVENTS, WINDOW
 from reservoir.regions import output_regions
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
@@ -89,7 +89,7 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     year = data.x(result.years)
     name = s.get("scenario", "")
     if s.get("kind") == "history":
-        return [_history(out_dir, data, year, name)]
+        return [_history(out_dir, data, year, name, s)]
     base = _View(result.baseline)
     base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
     regions = _regions(s)
@@ -278,8 +278,11 @@ def _error_norm(out_dir, data, year, summary) -> Path:
 
 
 def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
+    """Linear counts above (a symlog axis bent every curve, the straight R* t too, where
+    it crossed 1 event); the regions' shares, which span decades, on a log axis below."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, (ax, ax_log) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True,
+                                     height_ratios=(3, 2))
     events = data.drawn(data.full("plant.events") - data.full("plant.events")[0])
     how = "open loop" if summary.get("kind") == "open-loop" else "controlled"
     ax.plot(year, events, label=f"{how}, whole reservoir ({summary['events']:.0f})")
@@ -290,27 +293,56 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     R_star = summary["background_rate_events_per_yr"] / SECONDS_PER_YEAR
     ax.plot(year, R_star * data.x(data.full("time")), "--", label=f"background rate alone, R* t "
                                                      f"({summary['events_background']:.0f})")
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("cumulative events")
+    ax.set_title(f"{summary['scenario']}: cumulative events, whole reservoir (linear) and "
+                 f"each region's share (log)")
+    _headroom(ax, 0.35)
+    ax.legend(fontsize=7, loc="upper left")
+    ax_log.plot(year, events, color="C0", lw=1.5, label="whole reservoir")
     by_region = summary.get("events_by_region") or {}
     for i, (region, n) in enumerate(by_region.items()):
         col = f"plant.events_region[{i + 1}]"
         if col in data.table.names:
-            ax.plot(year, data.drawn(data.full(col) - data.full(col)[0]), lw=1.0,
-                    ls=(0, (4, 1 + i % 3)), color=REGION_COLOURS[i % len(REGION_COLOURS)],
-                    label=f"share of {region} ({n:.1f})")
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_ylabel("cumulative events")
-    ax.set_xlabel("year")
-    ax.set_title(f"{summary['scenario']}: cumulative events, whole reservoir and each "
-                 f"region's share")
-    # a decade and a half above the largest count: the legend's band, where on the curves
-    # (upper left) it hid the uncontrolled count's rise and (lower right) the shares
-    low, high = ax.get_ylim()
-    ax.set_ylim(low, high * 40)
-    ax.legend(fontsize=7, ncol=2, loc="upper left")
+            ax_log.plot(year, data.drawn(data.full(col) - data.full(col)[0]), lw=1.0,
+                        ls=(0, (4, 1 + i % 3)), color=REGION_COLOURS[i % len(REGION_COLOURS)],
+                        label=f"{region} ({n:.1f})")
+    ax_log.set_yscale("log")
+    positive = events[events > 0]
+    if positive.size:  # from a hundredth of the run's first count: not the first row's 0
+        low, high = ax_log.get_ylim()
+        ax_log.set_ylim(max(low, 1e-2 * float(positive.min())), high * 30)
+    ax_log.set_ylabel("cumulative events (log)")
+    ax_log.set_xlabel("year")
+    ax_log.legend(fontsize=7, ncol=4, loc="upper center")
     return _save(fig, out_dir / "events.png")
 
 
-def _history(out_dir, data, year, name) -> Path:
+def observed_total(ax) -> None:
+    """The observed count as the one value the repository has: a marker at the end of
+    the catalogue's window, and a note that its time series is not included (a line
+    through two points read as data)."""
+    end = EPOCH_YEAR + WINDOW[1] / SECONDS_PER_YEAR
+    ax.plot([end], [OBSERVED_EVENTS], "D", color="k", ms=6, zorder=5,
+            label=f"observed total, Dec 1991 - Jan 2023: {OBSERVED_EVENTS}")
+    ax.text(0.99, 0.03, "the catalogue's time series is not in this repository: "
+            "only its total", transform=ax.transAxes, ha="right", va="bottom", fontsize=7,
+            color="0.3")
+
+
+def _clock_reset(axes, summary: dict) -> None:
+    """A vertical line where the seismicity clock restarts (R = R*): the rate's fall
+    there is the reset, not a change of the reservoir."""
+    t = summary.get("seismicity_start_time_s")
+    if t is None or t <= summary["start_time_s"]:
+        return
+    year = EPOCH_YEAR + t / SECONDS_PER_YEAR
+    for i, ax in enumerate(axes):
+        ax.axvline(year, color="0.4", ls=":", lw=1.0,
+                   label="seismicity clock reset: R = R* (Dec 1991)" if i == 0 else None)
+
+
+def _history(out_dir, data, year, name, summary) -> Path:
     plt = _pyplot()
     regions = output_regions()
     fig, (ax_u, ax_d, ax_r, ax_n) = plt.subplots(4, 1, figsize=(8, 11), sharex=True)
@@ -327,7 +359,9 @@ def _history(out_dir, data, year, name) -> Path:
     ax_r.plot(year, data["plant.y_R[1]"] * SECONDS_PER_YEAR,
               label=f"region {regions.names[-1]}")
     ax_r.set_ylabel("seismicity rate [events/yr]")
-    ax_r.legend()
+    _clock_reset((ax_r, ax_n), summary)
+    _headroom(ax_r, 0.3)
+    ax_r.legend(fontsize=8, loc="upper left")
     # the catalogue (and the seismicity clock, R = R*) starts in December 1991: count
     # from there, against the observed total, as the paper's fig:validation does (time
     # and the events only grow: their runs' extremes are the runs' ends)
@@ -336,10 +370,9 @@ def _history(out_dir, data, year, name) -> Path:
     if start < len(t):
         ax_n.plot(year[start:], data["plant.events"][start:] - data["plant.events"][start],
                   label="model, since Dec 1991")
-        ax_n.axhline(OBSERVED_EVENTS, color="k", ls="--",
-                     label=f"observed Dec 1991 - Jan 2023 ({OBSERVED_EVENTS})")
-        ax_n.legend(fontsize=8)
+        observed_total(ax_n)
+        ax_n.legend(fontsize=8, loc="upper left")
     ax_n.set_ylabel("cumulative events")
     ax_n.set_xlabel("year")
-    ax_n.set_xlim(year[0], year[-1])
+    ax_n.set_xlim(year[0], year[-1] + 0.015 * (year[-1] - year[0]))  # the marker at the end
     return _save(fig, out_dir / "history.png")

@@ -4,12 +4,14 @@ a table of every number the paper states against ours, with the cost of each par
 
 Parts (each timed; the progress bar counts them):
   * ``history``: the plant FMU alone under the historical extraction, the seismicity
-    clock from December 1991 (fig:uvalidation, fig:validation); the old reading (the SR
-    ODE from 1963) on the pure model, for its events before 1991;
+    clock from December 1991 (fig:uvalidation, fig:validation, and the map of where its
+    events fell, ``map-history.png``); the old reading (the SR ODE from 1963) on the
+    pure model, for its events before 1991;
   * ``scenario-1``, ``scenario-2`` (paper-literal, R = R* at the start), their
     ``history``-start variants (numbers only), ``scenario-1-feasible`` and
     ``scenario-2-feasible`` (ours): the FMU co-simulation, figures fig:output, fig:Q,
-    fig:enormT; the measured ||dPsibar/dt|| of each (:mod:`cosim.perturbation`);
+    fig:enormT and each run's ``map.png`` (:mod:`cosim.map_figure`); the measured
+    ||dPsibar/dt|| of each (:mod:`cosim.perturbation`);
   * ``convergence``: the closed loop of scenario 1 over mesh levels (fig:convergence);
   * ``rate-limit``: the study of :mod:`cosim.study` on scenario-1-feasible.
 """
@@ -26,7 +28,7 @@ import numpy as np
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
 from .files import replacing
-from .plots import _pyplot
+from .plots import _pyplot, observed_total
 
 LITERAL = ("scenario-1", "scenario-2")
 FEASIBLE = ("scenario-1-feasible", "scenario-2-feasible")
@@ -78,6 +80,7 @@ def report(out: Path, fmus: Path, levels=(0, 1, 2), study: bool = True,
         def one(name=name):
             r = cosim.simulate(name, fmus=fmus)
             r.plot(out / name)
+            r.plot_map(out / name / "map.png")
             return r
         runs[name] = bar.run(name, one)
     for name in LITERAL:
@@ -147,6 +150,7 @@ def _history(out: Path, fmus: Path) -> dict:
     from reservoir.geometry import load_geometry
     from reservoir.production import WINDOW
     r = cosim.simulate("history", fmus=fmus)
+    r.plot_map(out / "map-history.png")
     g = load_geometry()
     before = (0.0, WINDOW[0])
     old = {"width_km": 3.57,
@@ -179,9 +183,9 @@ def _history(out: Path, fmus: Path) -> dict:
           title="fig:validation: seismicity from R = R* in Dec 1991")
     a.legend(fontsize=8)
     b.plot(y, ev, label=f"model ({r.summary['events_dec1991_jan2023']:.0f} to Jan 2023)")
-    b.plot([y[0], 2023.0], [0, 712], "o--", color="C1", label="observed: 712 events")
+    observed_total(b)
     b.set(xlabel="year", ylabel="cumulative events since Dec 1991")
-    b.legend(fontsize=8)
+    b.legend(fontsize=8, loc="upper left")
     _save(fig, out / "fig-validation.png")
     s = r.summary
     return {"events_dec1991_jan2023": s["events_dec1991_jan2023"],
@@ -216,8 +220,7 @@ def _enorm_figure(path: Path, results, label: str) -> None:
                                            f"cumulative events, whole reservoir (bottom)")
     a.legend(fontsize=8)
     b.set(xlabel="year", ylabel="cumulative events")
-    b.set_yscale("symlog", linthresh=10.0)
-    b.set_ylim(bottom=0)  # counts: the symlog's margin showed a -10 tick
+    b.set_ylim(bottom=0)  # linear: a symlog axis bent every curve where it crossed 10
     b.legend(fontsize=8)
     _save(fig, path)
 

@@ -6,7 +6,8 @@ uncontrolled baseline, the summary, and the scenario as run.
     r.time, r.years            # s since the start; decimal years on the data's calendar
     r.summary["events"]        # whole-reservoir events over the run
     r.plot("out/")             # the PNG figures
-    r.save("out/")             # results.csv, baseline.csv, summary.json
+    r.events_map.density_per_km2()  # where the events fell (cosim.event_map)
+    r.save("out/")             # results.csv, baseline.csv, event_map.npz, summary.json
 """
 from __future__ import annotations
 
@@ -19,6 +20,8 @@ import numpy as np
 from reservoir.production import EPOCH_YEAR
 from reservoir.units import SECONDS_PER_YEAR
 
+from .event_map import FILE as EVENT_MAP_FILE
+from .event_map import EventMap
 from .files import atomic_write
 from .scenario import Scenario
 from .table import RESULT_DIGITS, Table
@@ -31,6 +34,8 @@ class Result:
     summary: dict
     scenario: Scenario | None = None  # None when read back from a folder
     baseline: Table | None = None  # closed loop: the uncontrolled plant over the same grid
+    #: where the events fell (:mod:`cosim.event_map`); None for a plant that keeps none
+    events_map: EventMap | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.table[name]
@@ -57,10 +62,19 @@ class Result:
         from .plots import plot_result
         return plot_result(self, Path(out_dir), processes)
 
+    def plot_map(self, path: Path) -> Path:
+        """``map.png`` (:mod:`cosim.map_figure`): the geometry and mesh, and where the
+        run's events fell against the fitted density."""
+        if self.events_map is None:
+            raise ValueError("this result has no event map (its plant keeps none, or it "
+                             "was saved before plants kept one: run it again)")
+        from .map_figure import plot_map
+        return plot_map(self.events_map, Path(path), self.summary.get("scenario", ""))
+
     def save(self, out_dir: Path, results: bool = True) -> Path:
         """Write ``results.csv`` (to 12 significant digits; not if ``results`` is False,
         e.g. when an observer already streamed it), ``baseline.csv`` (exact: a resumed
-        run reads it back) and ``summary.json``."""
+        run reads it back), ``event_map.npz`` and ``summary.json``."""
         out_dir = Path(out_dir)
         with naming(out_dir):
             out_dir.mkdir(parents=True, exist_ok=True)
@@ -70,6 +84,9 @@ class Result:
         if self.baseline is not None:
             with naming(out_dir / "baseline.csv"):
                 self.baseline.to_csv(out_dir / "baseline.csv")
+        if self.events_map is not None:
+            with naming(out_dir / EVENT_MAP_FILE):
+                self.events_map.save(out_dir)
         with naming(out_dir / "summary.json"):
             atomic_write(out_dir / "summary.json", json.dumps(self.summary, indent=2) + "\n")
         return out_dir
@@ -86,8 +103,9 @@ class Result:
         if problem:  # the figures read these: a bare KeyError or TypeError otherwise
             raise ValueError(f"{out_dir / 'summary.json'}: not a run summary ({problem})")
         baseline = out_dir / "baseline.csv"
+        events_map = EventMap.load(out_dir) if (out_dir / EVENT_MAP_FILE).exists() else None
         return cls(Table.from_csv(out_dir / "results.csv"), summary, None,
-                   Table.from_csv(baseline) if baseline.exists() else None)
+                   Table.from_csv(baseline) if baseline.exists() else None, events_map)
 
 
 #: what the figures read of a summary, by kind

@@ -44,6 +44,7 @@ from reservoir.units import SECONDS_PER_YEAR
 
 from . import closed_loop
 from .durations import parse_duration
+from .event_map import EventMap, from_blob, geometry_bytes
 from .fmu_instance import FmuInstance
 from .fmus import locate_fmus
 from .inprocess import inprocess_columns, run_inprocess
@@ -55,6 +56,7 @@ from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
 from .spinup import (
     SpinUp,
+    background,
     fed_before_each_step,
     plant_alone,
     restart_seismicity,
@@ -203,12 +205,21 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                     master.initialize(setup.t0, setup.t_end, parameters, external[0],
                                       {"plant": spin.state} if spin.state else None)
                 master.simulate(grid, external, dispatch, first)
+                end_state.append(master.export_state()["plant"])
+            end_state: list[bytes] = []
             steps_wall = _observed(dispatch, run)
+        events_map = from_blob(end_state[0], scenario.geometry, setup.plant_params.refinement,
+                               _clock_start(setup), setup.t_end)
     else:
         columns, units = inprocess_columns(closed_loop.external_inputs(m_u, n_ff), setup)
         dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                              spin.baseline)
-        steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch))
+        plant: list = []
+        steps_wall = _observed(dispatch, lambda: run_inprocess(setup, spin, external, dispatch,
+                                                               on_model=plant.append))
+        events_map = EventMap(_node_events(plant[0].state), geometry_bytes(scenario.geometry),
+                              setup.plant_params.refinement, _clock_start(setup),
+                              setup.t_end)
     loop_wall = time.perf_counter() - loop_wall
     summary = _summary(setup, metrics, spin, engine, start.storage)
     if engine == "fmu":  # what a checkpoint's run.json records of them, too
@@ -219,7 +230,20 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
         summary["feedforward_design"] = design_figures(schedule.summary)
     summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline)
+    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline,
+                  events_map)
+
+
+def _clock_start(setup) -> float:
+    """When the plant's seismicity clock started: t0, or with the history start the
+    first production date the spin-up starts from."""
+    if background(setup) or not setup.scenario.spin_up:
+        return float(setup.t0)
+    return float(setup.production.start)
+
+
+def _node_events(state) -> np.ndarray:
+    return np.zeros_like(state.u) if state.node_events is None else state.node_events.copy()
 
 
 def _event_region_names(geometry: str) -> tuple[str, ...]:
@@ -373,6 +397,9 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         master.initialize(t0, stop, {"plant": scenario.plant}, fed_before_each_step(fluxes)[0])
         run_plant_alone(master, t, fluxes, [window, recorder, limits, *clock, *observers])
         columns, units = master.columns, master.units
+        events_map = from_blob(master.export_state()["plant"], None,
+                               _plant_value(scenario, "refinement"),
+                               WINDOW[0] if background else t0, float(t[-1]))
     summary = {
         "kind": "history", "scenario": scenario.name, "source": scenario.source,
         "start_date": scenario.start_date.isoformat(), "start_time_s": float(t0),
@@ -386,4 +413,4 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         **limits.summary(),
         "wall_time_s": time.perf_counter() - wall,
     }
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, None)
+    return Result(Table(columns, units, recorder.rows()), summary, scenario, None, events_map)

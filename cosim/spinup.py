@@ -81,13 +81,17 @@ def fed_before_each_step(fluxes: np.ndarray) -> np.ndarray:
 def at_background(blob: bytes, background_rate: float, keep_events: bool = False,
                   geometry: str | None = None) -> bytes:
     """The plant FMU's serialised state with the seismicity clock restarted: R = R* at
-    every node, no events counted (unless ``keep_events``), the pressure and everything
-    else as they were. ``geometry``: the FMU's geometry file (default: the installed one)."""
+    every node, no events counted (unless ``keep_events``: a window's count is then a
+    difference) and none at any node (the event map is of the window), the pressure and
+    everything else as they were. ``geometry``: the FMU's geometry file (default: the
+    installed one)."""
     from .fmus import model_identifier
     digest = output_regions(str(geometry)).digest if geometry else output_regions().digest
     model = model_identifier("ReservoirPlant", geometry)
     arrays = state_blob.decode(blob, model, digest)
     arrays["R"] = np.full_like(arrays["R"], background_rate)
+    if "node_events" in arrays:  # the map always restarts with the clock: of the window
+        arrays["node_events"] = np.zeros_like(arrays["node_events"])
     if not keep_events:
         arrays["events"] = np.zeros_like(arrays["events"])
         if "events_region" in arrays:

@@ -33,7 +33,7 @@ class PlantStruct(ctypes.Structure):
         + [(n, Csr) for n in ("M", "S", "L", "U", "of_u", "of_R")] \
         + [(n, _p) for n in ("L_diag", "U_diag", "gamma1", "triangle_area", "perm_r",
                              "perm_c", "triangles", "values", "q_vr", "out_vr", "u", "R",
-                             "counted", "work")]
+                             "counted", "work", "node_events")]
 
 
 class ControllerStruct(ctypes.Structure):

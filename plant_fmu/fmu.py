@@ -258,21 +258,27 @@ class ReservoirPlant(TableSlave):
         if self.kernel is not None:
             s = self.kernel.state
             return {"u": s.u, "R": s.R, "events": np.array(s.events),
-                    "events_region": s.events_region}
+                    "events_region": s.events_region, "node_events": s.node_events}
         s = self.model.state
         return {"u": s.u.copy(), "R": s.R.copy(), "events": np.array(s.events),
                 "events_region": self.model.outputs()[self.model.events_index + 1:
-                                                      self.model.limits_index]}
+                                                      self.model.limits_index],
+                "node_events": np.zeros_like(s.u) if s.node_events is None
+                else s.node_events.copy()}
 
     def restore_arrays(self, arrays) -> None:
         n = self.model.disc.n_nodes
         if arrays["u"].shape != (n,) or arrays["R"].shape != (n,):
             raise ValueError(f"state fields have {arrays['u'].shape[0]} nodes, the mesh {n}")
-        by_region = arrays.get("events_region")
+        by_region, by_node = arrays.get("events_region"), arrays.get("node_events")
+        if by_node is not None and by_node.shape != (n,):
+            raise ValueError(f"state node_events has {by_node.shape[0]} nodes, the mesh {n}")
         self.model.state = PlantState(u=arrays["u"].copy(), R=arrays["R"].copy(),
                                       events=float(arrays["events"]),
                                       events_region=None if by_region is None
-                                      else by_region.copy())
+                                      else by_region.copy(),
+                                      node_events=None if by_node is None
+                                      else by_node.copy())
         if self.kernel is not None:
             self.kernel.state = self.model.state
         self._write_outputs()

@@ -6,7 +6,8 @@ Python sets up: the matrices of the model, the LU factors of M + dt c K for the 
 size in use (:meth:`PlantKernel.prepare`, once per step size) and the state. The kernel
 steps: it reads Q from ``values`` at ``q_vr``, and on success writes the outputs (the
 model's :meth:`~ReservoirModel.outputs`, in order) at ``out_vr`` and the new state into
-:attr:`u`, :attr:`R` and :attr:`counted` (events, then each region's share).
+:attr:`u`, :attr:`R`, :attr:`counted` (events, then each region's share) and
+:attr:`node_events`.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ class PlantKernel:
         n_out = model.limits_index + len(LIMIT_OUTPUTS)
         assert len(q_vr) == n_wells and len(out_vr) == n_out
         self.u, self.R, self.counted = np.empty(n), np.empty(n), np.zeros(n_counted)
+        self.node_events = np.zeros(n)
         self._work = np.empty(6 * n + n_counted + n_out + n_wells)
         k = self.struct = kernels.PlantStruct()
         k.n_nodes, k.n_wells, k.m_u, k.n_counted = n, n_wells, model.m_u, n_counted
@@ -43,6 +45,7 @@ class PlantKernel:
         k.q_vr, k.out_vr = keep.index(q_vr), keep.index(out_vr)
         k.u, k.R, k.counted = self.u.ctypes.data, self.R.ctypes.data, self.counted.ctypes.data
         k.work = self._work.ctypes.data
+        k.node_events = self.node_events.ctypes.data
         k.h = float("nan")  # no step size prepared: the first step prepares one
         self._keep, self._factors = keep, None
         self.pointer = ctypes.addressof(k)
@@ -60,13 +63,15 @@ class PlantKernel:
     def state(self) -> PlantState:
         """The state in the buffers, as the model's (copies)."""
         return PlantState(u=self.u.copy(), R=self.R.copy(), events=float(self.counted[0]),
-                          events_region=self.counted[1:].copy())
+                          events_region=self.counted[1:].copy(),
+                          node_events=self.node_events.copy())
 
     @state.setter
     def state(self, s: PlantState) -> None:
         self.u[:], self.R[:] = s.u, s.R
         self.counted[0] = s.events
         self.counted[1:] = 0.0 if s.events_region is None else s.events_region
+        self.node_events[:] = 0.0 if s.node_events is None else s.node_events
 
     @property
     def steps(self) -> int:

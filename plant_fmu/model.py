@@ -29,6 +29,12 @@ log-sum-exps): the optimal-operation work (:mod:`cosim.optimal`) relies on that.
 count was the trapezoidal rule over the sub-steps until 2026-12-18: 2e-7 and 1.1e-6
 relative away from the exact one on the 31-year scenarios 1 and 2.)
 
+The state also keeps the node integrals themselves, summed since the seismicity clock
+started: node_events_n = int R_n dt [events]. Since N = sum_n w_n node_events_n with the
+mean weights w_n = int phi_n dA / A, the P1 field node_events / A is the events' spatial
+density [1/m^2], whose integral over the reservoir is N: the map of where the events fall
+(:mod:`cosim.event_map`). The FMU carries it in its serialised state, not as outputs.
+
 The last outputs report the field against the pressure limits of the parameters
 (u_lower, u_upper), which do not enter the dynamics: u_min and u_max, the nodal extremes
 (the exact extremes of the P1 field), and area_below and area_above, the area where the
@@ -72,6 +78,10 @@ class PlantState:
     events: float  # cumulative events since the start
     #: cumulative events of each region (A_i/A) int y_i dt; None: zeros
     events_region: np.ndarray | None = None
+    #: (N,) int R dt at each node since the seismicity clock started [events]; None:
+    #: zeros. mean_weights . node_events = events, and node_events / A is the events'
+    #: spatial density [1/m^2] (:mod:`cosim.event_map`)
+    node_events: np.ndarray | None = None
 
 
 def p1_area_below(corners: np.ndarray, area: np.ndarray, level: float) -> float:
@@ -169,7 +179,7 @@ class ReservoirModel:
 
     def at_background(self, state: PlantState | None = None) -> PlantState:
         """``state`` (default: the model's) with the seismicity clock restarted: R = R*
-        at every node and no events counted, the pressure field kept."""
+        at every node and no events counted (nor at any node), the pressure field kept."""
         s = self.state if state is None else state
         return PlantState(u=s.u.copy(), R=np.full_like(s.R, self.params.background_rate),
                           events=0.0)
@@ -223,7 +233,11 @@ class ReservoirModel:
             u = u_new
         counted = self._counted(state)
         counted[:-1] += (self._of_events @ integral) / p.gamma2
-        new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:-1])
+        integral /= p.gamma2
+        if state.node_events is not None:
+            integral += state.node_events
+        new = PlantState(u=u, R=R, events=float(counted[0]), events_region=counted[1:-1],
+                         node_events=integral)
         return new, self._assemble(u, self._of_R @ R, counted)
 
     def step(self, Q: np.ndarray, H: float) -> bool:

@@ -1,6 +1,8 @@
-"""What the closed-loop figures must show: the references on top of the curves, the
-legends clear of the data, the error norm's axis on the run's errors, and the regions'
-shares in colours that can be told apart."""
+"""What the figures must show: the references on top of the curves, the legends clear of
+the data, the error norm's axis on the run's errors, the regions' shares in colours that
+can be told apart, counts on linear axes (a log panel apart), the observed total as the
+one value it is, the seismicity clock's reset marked, and the map of where the events
+fell."""
 import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
@@ -9,9 +11,8 @@ import cosim
 from cosim import plots
 
 
-@pytest.fixture(scope="module")
-def figures(short_scenario, fmu_dir, tmp_path_factory):
-    r = cosim.simulate(short_scenario, fmus=fmu_dir)
+def drawn_figures(r, folder) -> dict:
+    """The figures of ``r`` by name, as matplotlib drew them (not saved)."""
     drawn = {}
 
     def keep(fig, path):
@@ -20,10 +21,16 @@ def figures(short_scenario, fmu_dir, tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(plots, "_save", keep)
     try:
-        plots.plot_result(r, tmp_path_factory.mktemp("figures"))
+        plots.plot_result(r, folder)
     finally:
         mp.undo()
-    return r, drawn
+    return drawn
+
+
+@pytest.fixture(scope="module")
+def figures(short_scenario, fmu_dir, tmp_path_factory):
+    r = cosim.simulate(short_scenario, fmus=fmu_dir)
+    return r, drawn_figures(r, tmp_path_factory.mktemp("figures"))
 
 
 def test_the_references_are_drawn_over_the_pressures_with_room_for_the_legend(figures):
@@ -47,11 +54,43 @@ def test_the_error_norms_axis_starts_at_the_runs_errors_not_at_t0(figures):
 
 def test_the_regions_shares_have_colours_apart_and_none_grey(figures):
     r, drawn = figures
-    shares = [line for line in drawn["events"].axes[0].get_lines()
-              if line.get_label().startswith("share of")]
+    shares = [line for line in drawn["events"].axes[1].get_lines()
+              if line.get_label() != "whole reservoir"]
     colours = [np.array(to_rgb(line.get_color())) for line in shares]
     assert len(shares) == len(r.summary["events_by_region"])
     for i, a in enumerate(colours):
         assert np.ptp(a) > 0.2  # not a grey
         for b in colours[i + 1:]:
             assert np.abs(a - b).sum() > 0.3
+
+
+def test_counts_are_on_linear_axes_with_the_shares_on_a_log_panel_apart(figures):
+    """A symlog axis bent the straight R* t line where it crossed 1 event."""
+    r, drawn = figures
+    for fig in drawn.values():
+        assert all(ax.get_yscale() != "symlog" for ax in fig.axes)
+    linear, log = drawn["events"].axes
+    assert linear.get_yscale() == "linear" and log.get_yscale() == "log"
+    background = [line for line in linear.get_lines() if "R* t" in line.get_label()][0]
+    x, y = background.get_xdata(), background.get_ydata()
+    slope = np.diff(y) / np.diff(x)
+    assert np.ptp(slope) <= 1e-9 * np.max(slope)  # drawn straight: R* t in data coordinates
+
+
+@pytest.fixture(scope="module")
+def history_figures(fmu_dir, tmp_path_factory):
+    r = cosim.simulate("history", fmus=fmu_dir, stop="30y")
+    return r, drawn_figures(r, tmp_path_factory.mktemp("history"))
+
+
+def test_history_marks_the_clock_reset_and_draws_the_observed_total_as_one_value(
+        history_figures):
+    r, drawn = history_figures
+    rate, counts = drawn["history"].axes[2], drawn["history"].axes[3]
+    reset = 1963 + r.summary["seismicity_start_time_s"] / plots.SECONDS_PER_YEAR
+    for ax in (rate, counts):
+        assert any(np.allclose(line.get_xdata(), reset) for line in ax.get_lines())
+    observed = [line for line in counts.get_lines() if "observed" in line.get_label()]
+    assert len(observed) == 1 and len(observed[0].get_xdata()) == 1  # a point, not a line
+    assert observed[0].get_ydata()[0] == plots.OBSERVED_EVENTS
+    assert any("not in this repository" in t.get_text() for t in counts.texts)

@@ -47,6 +47,7 @@ struct plant_kernel {
     const int64_t *q_vr, *out_vr;
     double *u, *R, *counted; /* the state, written in place on commit */
     double *work; /* 6 n_nodes + n_counted + the outputs + n_wells */
+    double *node_events; /* the state: int R dt at each node [events] */
 };
 
 struct controller_kernel {

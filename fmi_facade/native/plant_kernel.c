@@ -208,6 +208,8 @@ int cosim_plant_step(struct plant_kernel *k, double h)
     memcpy(k->u, u, N * sizeof(double));
     memcpy(k->R, R, N * sizeof(double));
     memcpy(k->counted, counted, n_counted * sizeof(double));
+    for (int64_t i = 0; i < N; i++) /* integral / gamma2 + node_events, as the model sums */
+        k->node_events[i] = integral[i] / k->gamma2 + k->node_events[i];
     for (int64_t i = 0; i < n_out; i++)
         k->values[k->out_vr[i]] = out[i];
     k->steps++;

@@ -101,6 +101,7 @@ def assert_same_step(model, kernel, values, Q, H):
                      TOL if name == "pressures" else tol_R)
     assert_close(s.u, model.state.u, "u")
     assert_close(s.R, model.state.R, "R", tol_R)
+    assert_close(s.node_events, model.state.node_events, "node_events", tol_R)
     assert before is not model.state
     return True
 
@@ -128,7 +129,8 @@ def test_kernel_steps_as_the_numpy_model(kernel_steps, diffusivity, compressibil
     state = PlantState(u=rng.uniform(0.0, 70e6, n),
                        R=background_rate * 10.0 ** rng.uniform(-2, 2, n),
                        events=float(rng.uniform(0, 1e3)),
-                       events_region=rng.uniform(0, 100, model.n_event_regions))
+                       events_region=rng.uniform(0, 100, model.n_event_regions),
+                       node_events=rng.uniform(0, 10, n))
     model.state = state
     kernel, values = kernel_for(model, kernel_steps["plant"])
     assert_close(kernel.state.u, state.u, "u")
@@ -146,10 +148,11 @@ def test_a_refused_step_leaves_the_state_untouched(kernel_steps):
     kernel.write_outputs()
     Q = np.full(model.n_wells, 1e308)
     values[:model.n_wells] = Q
-    before = [a.copy() for a in (kernel.u, kernel.R, kernel.counted, values)]
+    before = [a.copy() for a in (kernel.u, kernel.R, kernel.counted, kernel.node_events,
+                                 values)]
     assert not model.step(Q, 86400.0)
     assert kernel.step(86400.0) == kernels.NOT_FINITE
-    after = (kernel.u, kernel.R, kernel.counted, values)
+    after = (kernel.u, kernel.R, kernel.counted, kernel.node_events, values)
     assert all(a.tobytes() == b.tobytes() for a, b in zip(after, before))
     values[0] = np.nan
     assert kernel.step(86400.0) == kernels.BAD_INPUT

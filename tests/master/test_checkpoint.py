@@ -13,6 +13,7 @@ import time
 import pytest
 
 from cosim.checkpoint import CheckpointError
+from cosim.event_map import EventMap
 from cosim.folder import RESUME_KEYS, resume, run_into
 from cosim.observers import Observer
 
@@ -61,6 +62,8 @@ def test_checkpoints_and_a_resume_do_not_change_the_results(short_scenario, fmu_
         assert (tmp_path / "plain" / "results.csv").read_bytes() == \
             (tmp_path / out / "results.csv").read_bytes()
         assert _summary(tmp_path / out) == _summary(tmp_path / "plain"), out
+        assert EventMap.load(tmp_path / out).node_events.tobytes() == \
+            EventMap.load(tmp_path / "plain").node_events.tobytes(), out
         assert not (tmp_path / out / "checkpoint.bin").exists()  # removed when complete
     assert resumed["resumed_at_step"] == 60
 
