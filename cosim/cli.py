@@ -19,32 +19,44 @@ from .progress import Progress  # light: sys and time only
 DEFAULT_FMU_DIR = Path("fmus")
 
 
-def _set_overrides(items: list[str]) -> dict[str, dict[str, float]]:
-    """``--set plant.refinement=2`` -> {"plant": {"refinement": 2.0}}."""
-    out: dict[str, dict[str, float]] = {}
+def _set_overrides(items: list[str]) -> dict[str, dict]:
+    """``--set plant.refinement=2`` -> {"plant": {"refinement": 2}}; an array's
+    elements all at once, ``--set controller.K1=1e-2,2e-2,...`` -> a tuple."""
+    out: dict[str, dict] = {}
     for item in items or ():
         key, eq, value = item.partition("=")
         section, dot, name = key.partition(".")
         if not eq or not dot or section not in ("plant", "controller") or not name:
             raise ValueError(f"--set {item!r}: expected plant.NAME=VALUE or "
-                             f"controller.NAME=VALUE")
-        try:  # an integer stays one, so that an error repeats what was typed
-            number = int(value)
-        except ValueError:
-            try:
-                number = float(value)
-            except ValueError:
-                number = float("nan")
-        if not math.isfinite(number):
-            raise ValueError(f"--set {item!r}: {value!r} is not a finite number")
-        out.setdefault(section, {})[name] = number
+                             f"controller.NAME=VALUE (an array: NAME=V1,V2,...)")
+        numbers = tuple(_number(v.strip()) for v in value.split(","))
+        if not all(math.isfinite(n) for n in numbers):
+            raise ValueError(f"--set {item!r}: {value!r} is not a finite number"
+                             + (" in each place" if len(numbers) > 1 else ""))
+        out.setdefault(section, {})[name] = numbers if len(numbers) > 1 else numbers[0]
     return out
+
+
+def _number(text: str) -> float:
+    """``text`` as a number, NaN if it is none; an integer stays one, so that an error
+    repeats what was typed."""
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return float("nan")
 
 
 def load(args):
     from .durations import parse_duration
     from .scenario import load_scenario
     scenario = load_scenario(args.scenario)
+    if getattr(args, "start_values", None):
+        from .start_values import read_start_values
+        scenario = scenario.with_options(overrides=read_start_values(args.start_values),
+                                         origin=f"--start-values {args.start_values}")
     run = scenario.with_options(
         step=parse_duration(args.step, "--step") if args.step else None,
         duration=parse_duration(args.stop, "--stop") if args.stop else None,
@@ -693,7 +705,11 @@ def _scenario_options(p: argparse.ArgumentParser, default: str | None = None) ->
                    help="Gauss-Seidel (default) or Jacobi")
     p.add_argument("--record-every", type=int, help="write every k-th communication point")
     p.add_argument("--set", action="append", metavar="SECTION.NAME=VALUE",
-                   help="override an FMU parameter, e.g. plant.refinement=1 (repeatable)")
+                   help="override an FMU parameter, e.g. plant.refinement=1, an array as "
+                        "controller.K1=V1,V2,... (repeatable; over --start-values)")
+    p.add_argument("--start-values", metavar="FILE",
+                   help="FMU parameters from a TOML file ([plant], [controller] tables) or "
+                        "an SSP parameter-values file (.ssv, names plant.NAME)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 

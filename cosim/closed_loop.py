@@ -6,6 +6,7 @@ start from :func:`prepare`, so they run the same law on the same samples.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -77,20 +78,50 @@ def not_a_parameter(name: str, known, fmu: str) -> str:
     elements = [k for k in known if k.startswith(name + "[")]
     if elements:
         return (f"{name} is an array of {len(elements)} values ({elements[0]} .. "
-                f"{elements[-1]}): set each element, {fmu}.{name}[i]=VALUE")
+                f"{elements[-1]}): give all {len(elements)}, {fmu}.{name}=V1,V2,..., or "
+                f"one element, {fmu}.{name}[i]=VALUE")
     close = difflib.get_close_matches(name, list(known), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     return f"not a parameter of the {fmu} FMU{hint}"
+
+
+def expand_arrays(scenario: Scenario, section: str, known) -> Scenario:
+    """The scenario with each array value of ``section`` (a tuple: ``K1 = [...]`` in the
+    file, ``--set controller.K1=a,b,...``) set element by element, ``K1[1]`` ... in the
+    order of ``known`` (the FMU's table), where it was given (for the errors)."""
+    values = getattr(scenario, section)
+    if not any(isinstance(v, tuple) for v in values.values()):
+        return scenario
+    out, marks = {}, dict(scenario.overridden)
+    for name, value in values.items():
+        if not isinstance(value, tuple):
+            out[name] = value
+            continue
+        where = scenario.origin(f"{section}.{name}")
+        elements = [k for k in known if k.startswith(name + "[")]
+        if not elements:
+            raise ScenarioError(f"{where}: {section}.{name} takes one number, not a list")
+        if len(value) != len(elements):
+            raise ScenarioError(f"{where}: {name} has {len(elements)} elements "
+                                f"({elements[0]} .. {elements[-1]}); got {len(value)} values")
+        out.update(zip(elements, value))
+        if f"{section}.{name}" in marks:
+            origin = marks.pop(f"{section}.{name}")
+            marks.update({f"{section}.{e}": origin for e in elements})
+    return dataclasses.replace(scenario, **{section: out}, overridden=tuple(marks.items()))
 
 
 def prepare(scenario: Scenario) -> LoopSetup:
     check_geometry(scenario)
     regions = output_regions(geometry_file(scenario))
     known = [f.name for f in fields(PlantParameters)]
+    params = default_parameters(regions)
+    scenario = expand_arrays(expand_arrays(scenario, "plant", known), "controller", params)
     unknown = sorted(set(scenario.plant) - set(known))
     if unknown:
-        raise ScenarioError(f"{scenario.origin('plant.' + unknown[0])}: not a parameter of "
-                            f"the plant FMU (known: {', '.join(known)})")
+        close = not_a_parameter(unknown[0], known, "plant")
+        raise ScenarioError(f"{scenario.origin('plant.' + unknown[0])}: {close} (known: "
+                            f"{', '.join(known)})")
     try:
         plant_params = PlantParameters(**_plant_kwargs(scenario.plant))
     except (TypeError, ValueError) as exc:
@@ -99,7 +130,6 @@ def prepare(scenario: Scenario) -> LoopSetup:
         where = scenario.origin(f"plant.{name}") if name in scenario.plant else \
             f"{scenario.source}: plant"
         raise ScenarioError(f"{where}: {exc}") from None
-    params = default_parameters(regions)
     unknown = sorted(set(scenario.controller) - set(params))
     if unknown:
         raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: "

@@ -155,7 +155,9 @@ class Scenario:
         section, _, name = key.partition(".")
         for k, where in self.overridden:
             if k == key:
-                return f"{where} {key}={getattr(self, section).get(name)!r}"
+                value = getattr(self, section).get(name)
+                typed = ",".join(map(repr, value)) if isinstance(value, tuple) else repr(value)
+                return f"{where} {key}={typed}"
         return f"{self.source}: {key}"
 
     @property
@@ -188,7 +190,7 @@ class Scenario:
             changes[section] = {**getattr(self, section), **values}
             marked.update({f"{section}.{name}": origin for name in values})
         new = replace(self, **changes, overridden=tuple(marked.items()))
-        _check_run_fields(new, "command line" if origin == "--set" else "simulate()")
+        _check_run_fields(new, "command line" if origin.startswith("--") else "simulate()")
         return new
 
 
@@ -200,9 +202,8 @@ class Scenario:
 
 
 def _checked_overrides(overrides, origin: str) -> dict[str, dict]:
-    """``{"plant": {NAME: number}, "controller": {...}}`` with every value a finite
-    number; an integer beyond int64 becomes a float (the FMUs take doubles, and numpy
-    refused such an int with a message naming no parameter)."""
+    """``{"plant": {NAME: value}, "controller": {...}}`` with every value a finite
+    number or a list of them (:func:`parameter_value`)."""
     if overrides is None:
         return {}
     if not isinstance(overrides, dict):
@@ -215,18 +216,32 @@ def _checked_overrides(overrides, origin: str) -> dict[str, dict]:
                                 f"parameters (plant.NAME=VALUE)")
         out[section] = {}
         for name, value in values.items():
-            number = value
-            if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63:
-                try:
-                    number = float(value)
-                except OverflowError:
-                    number = math.inf
-            if isinstance(number, bool) or not isinstance(number, (int, float)) \
-                    or not math.isfinite(number):
+            number = parameter_value(value, keep_int=True)
+            if number is None:
                 raise ScenarioError(f"{origin} {section}.{name}={_shown(value)}: expected a "
-                                    f"finite number")
+                                    f"finite number or a list of them")
             out[section][str(name)] = number
     return out
+
+
+def parameter_value(value, keep_int: bool = False):
+    """A parameter's value: a finite number (a float; an int kept where ``keep_int``, so
+    that an error repeats what was typed, and one beyond int64 a float: the FMUs take
+    doubles), or for an array parameter a non-empty list of them (a tuple; the loop sets
+    its elements, :func:`cosim.closed_loop.expand_arrays`). None if it is neither."""
+    if isinstance(value, (list, tuple)):
+        items = [parameter_value(v, keep_int) for v in value]
+        return tuple(items) if items and None not in items else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if isinstance(value, int):
+        try:
+            number = value if keep_int and abs(value) < 2**63 else float(value)
+        except OverflowError:
+            return None
+    else:
+        number = value
+    return number if math.isfinite(number) else None
 
 
 def scenario_from_json(d: dict) -> Scenario:
@@ -322,11 +337,14 @@ class _Reader:
 
     def parameters(self, key: str) -> dict:
         values = self.table(key)
+        out = {}
         for name, value in values.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise self.error(f"{key}.{name}", f"expected a finite number, got {value!r}")
-        return {name: float(value) for name, value in values.items()}
+            number = parameter_value(value)
+            if number is None:
+                raise self.error(f"{key}.{name}", f"expected a finite number or a list of "
+                                                  f"them, got {value!r}")
+            out[name] = number
+        return out
 
     def scenario(self) -> Scenario:
         d = self.data
