@@ -132,7 +132,8 @@ def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
 @pytest.mark.parametrize("setting, message", [
     ("controller.l=0.5", "--set controller.l=0.5: the controller cannot be built: l must"),
     ("controller.K1=1", "--set controller.K1=1: K1 is an array of 6 values (K1[1] .. K1[6]):"
-                        " set each element, controller.K1[i]=VALUE"),
+                        " give all 6, controller.K1=V1,V2,..., or one element, "
+                        "controller.K1[i]=VALUE"),
     ("controller.gamma1_mx=1", "not a parameter of the controller FMU; did you mean "
                                "gamma1_max"),
 ])
