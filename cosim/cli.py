@@ -609,6 +609,17 @@ def cmd_show(args) -> int:
     return 0
 
 
+def cmd_info(args) -> int:
+    from .fmu_info import info
+    path = Path(args.fmu)
+    if args.fmu in ("plant", "controller") and not path.exists():
+        from .fmus import locate_fmus
+        plant, controller = locate_fmus(args.fmus, not args.no_build, announce=_say)
+        path = plant if args.fmu == "plant" else controller
+    print(info(path, args.patterns, probe=not args.no_probe))
+    return 0
+
+
 def builtin_text(name: str) -> str:
     """The TOML of the built-in scenario ``name``; an unknown name is refused with the
     closest and the list."""
@@ -802,6 +813,16 @@ def parser() -> argparse.ArgumentParser:
     sh = sub.add_parser("show", help="print a built-in scenario's TOML (to copy and edit)")
     sh.add_argument("name", help="a name from cosim list")
     sh.set_defaults(func=cmd_show)
+
+    inf = sub.add_parser("info", help="list an FMU's variables (any FMI 2.0 FMU) and, for "
+                                      "ours, its identity and stepping path")
+    inf.add_argument("fmu", help="an .fmu file, or plant / controller: ours (built if stale)")
+    inf.add_argument("patterns", nargs="*", metavar="PATTERN",
+                     help="only the variables matching these glob patterns, e.g. 'K1*' y_u*")
+    inf.add_argument("--no-probe", action="store_true",
+                     help="do not step the FMU once to read its stepping path")
+    _fmu_options(inf)
+    inf.set_defaults(func=cmd_info)
 
     rf = sub.add_parser("reference", help="compare the built FMUs with their reference "
                                           "results (the regression guard of each FMU folder)")
