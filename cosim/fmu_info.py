@@ -3,9 +3,10 @@
 Any FMI 2.0 FMU: its model, FMI type, platforms, generation tool, default experiment,
 and one row per variable (name, causality, variability, type, unit, start, min, max,
 description), optionally only those matching glob patterns. One of our FMUs also
-carries its identity (the digest of the sources it was built from, with its C layer)
-and, from a one-step probe through fmpy in this interpreter, its stepping path: the
-account its layer logs at fmi2Terminate (whether each fmi2DoStep ran in C or in Python).
+carries its identity (the digest of the sources it was built from, with its C layer),
+the stepping path its binary offers (:func:`fmi_facade.build.stepping_path`) and, from
+a one-step probe through fmpy in this interpreter, the one it took: the account its
+layer logs at fmi2Terminate (whether each fmi2DoStep ran in C or in Python).
 """
 from __future__ import annotations
 
@@ -85,8 +86,10 @@ def info(path: str | Path, patterns=(), probe: bool = True) -> str:
     if ours:
         from .fmus import fmu_identity
         lines.append(f"  identity       {fmu_identity(path, ours)}")
+        from fmi_facade.build import stepping_path as built_path
+        lines.append(f"  stepping path  {built_path(path)}")
         if probe and md.coSimulation and md.fmiVersion == "2.0":
-            lines.append(f"  stepping path  {stepping_path(path, md) or 'not logged'}")
+            lines.append(f"  probe          {stepping_path(path, md) or 'not logged'}")
     rows = variable_rows(md, patterns)
     counts = {}
     for v in md.modelVariables:

@@ -29,14 +29,15 @@ def test_info_lists_the_matching_variables_as_declared(controller_fmu_path):
         assert rows[n][1:8] == [v.causality, v.variability, v.type, v.unit, str(v.start),
                                 str(v.min), str(v.max)]
     assert f"identity       {fmu_identity(path, 'SuperTwistingController')}" in done.stdout
-    assert "stepping path  C kernel" in done.stdout
+    assert "stepping path  C kernels" in done.stdout
+    assert "probe          C kernel (a probe of one step: 1 of 1 in C)" in done.stdout
     assert f"{len(declared)} (" in done.stdout and f"{len(names)} match K1* l" in done.stdout
 
 
 def test_info_of_the_plant_by_name_without_the_probe(fmu_dir):
     done = info("plant", "--fmus", str(fmu_dir), "--no-probe")
     assert done.returncode == 0, done.stderr
-    assert "stepping path" not in done.stdout
+    assert "probe" not in done.stdout and "stepping path  C kernels" in done.stdout
     assert "Q[29]" in done.stdout and "events_region[6]" in done.stdout
 
 
