@@ -232,9 +232,16 @@ def _report(s: dict) -> None:
 def _closed_loop_report(s: dict) -> None:
     print(f"{s['scenario']}: {s['steps']} steps of {s['step_s']:g} s ({s['ordering']}) in "
           f"{s['wall_time_loop_s']:.2f} s (+ {s['wall_time_spin_up_s']:.2f} s spin-up)")
-    print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
-          f"{s['events_uncontrolled']:.1f}; background rate alone, R* t, "
-          f"{s['events_background']:.1f}; seismicity from the {s['seismicity_start']})")
+    if s.get("fmus_not_ours"):
+        left_out = s.get("left_out") or ()
+        print("  not ours: " + ", ".join(f"the {k} {Path(v).name}"
+                                         for k, v in s["fmus_not_ours"].items())
+              + (f"; left out: {', '.join(left_out)}" if left_out else ""))
+    if s["events"] is not None:
+        print(f"  events, whole reservoir: {s['events']:.1f} (uncontrolled "
+              f"{_shown(s['events_uncontrolled'])}; background rate alone, R* t, "
+              f"{_shown(s['events_background'])}; seismicity from the "
+              f"{s['seismicity_start']})")
     if s.get("events_by_region"):
         print("  events by region: " + ", ".join(
             f"{name} {n:.1f}" for name, n in s["events_by_region"].items())
@@ -248,6 +255,11 @@ def _closed_loop_report(s: dict) -> None:
           f" sum Q - sum D over the run {s['balance_gap_Mm3']:.4g} Mm3; largest |Q| "
           f"{s['well_rate_max_m3_per_s']:.3g} m3/s")
     _balance_warning(s)
+
+
+def _shown(x, digits: int = 1) -> str:
+    """A summary figure, or "absent" where the run has none (an FMU not ours)."""
+    return "absent" if x is None else f"{x:.{digits}f}"
 
 
 def _balance_warning(s: dict) -> None:

@@ -21,6 +21,7 @@ from reservoir.regions import N_R_MAX, output_regions
 
 from . import signals
 from .connections import Connection
+from .foreign import ours
 from .scenario import Scenario, ScenarioError
 
 
@@ -99,6 +100,9 @@ def expand_arrays(scenario: Scenario, section: str, known) -> Scenario:
             continue
         where = scenario.origin(f"{section}.{name}")
         elements = [k for k in known if k.startswith(name + "[")]
+        if not elements and not ours(scenario, section):
+            raise ScenarioError(f"{where}: a list is set element by element on our FMUs "
+                                f"only; give {section}.{name}[1], ... for this one")
         if not elements:
             raise ScenarioError(f"{where}: {section}.{name} takes one number, not a list")
         if len(value) != len(elements):
@@ -112,47 +116,64 @@ def expand_arrays(scenario: Scenario, section: str, known) -> Scenario:
 
 
 def prepare(scenario: Scenario) -> LoopSetup:
+    """The loop's set-up, every parameter checked. A plant or controller FMU that is not
+    ours (:mod:`cosim.foreign`) gets the scenario's values as they are, checked by that
+    FMU; a plant not ours also takes the sigmoid references to the mean of its initial
+    pressures instead of the mass balance, which needs our plant's storage."""
     check_geometry(scenario)
     regions = output_regions(geometry_file(scenario))
     known = [f.name for f in fields(PlantParameters)]
     params = default_parameters(regions)
-    scenario = expand_arrays(expand_arrays(scenario, "plant", known), "controller", params)
-    unknown = sorted(set(scenario.plant) - set(known))
-    if unknown:
-        close = not_a_parameter(unknown[0], known, "plant")
-        raise ScenarioError(f"{scenario.origin('plant.' + unknown[0])}: {close} (known: "
-                            f"{', '.join(known)})")
-    try:
-        plant_params = PlantParameters(**_plant_kwargs(scenario.plant))
-    except (TypeError, ValueError) as exc:
-        # PlantParameters names the field first: "diffusivity must be positive, ..."
-        name = str(exc).split()[0]
-        where = scenario.origin(f"plant.{name}") if name in scenario.plant else \
-            f"{scenario.source}: plant"
-        raise ScenarioError(f"{where}: {exc}") from None
-    unknown = sorted(set(scenario.controller) - set(params))
-    if unknown:
-        raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: "
-                            f"{not_a_parameter(unknown[0], params, 'controller')}")
-    params.update(scenario.controller)
+    our_plant, our_controller = ours(scenario, "plant"), ours(scenario, "controller")
+    scenario = expand_arrays(expand_arrays(scenario, "plant", known if our_plant else ()),
+                             "controller", params if our_controller else ())
+    plant_params = _plant_parameters(scenario, known) if our_plant else PlantParameters()
+    if not our_plant and scenario.pressure.target == "mass-balance":
+        scenario = dataclasses.replace(scenario, pressure=dataclasses.replace(
+            scenario.pressure, target="initial-mean"))
+    if our_controller:
+        unknown = sorted(set(scenario.controller) - set(params))
+        if unknown:
+            raise ScenarioError(f"{scenario.origin('controller.' + unknown[0])}: "
+                                f"{not_a_parameter(unknown[0], params, 'controller')}")
+        params.update(scenario.controller)
     W = weights(scenario, params, regions)
-    overrides = {"n_demand": float(len(scenario.demand))}
-    overrides.update({f"W[{r + 1},{j + 1}]": float(W[r, j])
-                      for r in range(W.shape[0]) for j in range(W.shape[1])})
-    overrides.update(scenario.controller)
-    params.update(overrides)
-    try:
-        build_law(params, regions)  # fail here with the reason, before any FMU is loaded
-    except ValueError as exc:
-        set_here = [k for k, _ in scenario.overridden if k.startswith("controller.")]
-        where = ", ".join(scenario.origin(k) for k in set_here) or scenario.source
-        raise ScenarioError(f"{where}: the controller cannot be built: {exc}") from None
+    if our_controller:
+        overrides = {"n_demand": float(len(scenario.demand))}
+        overrides.update({f"W[{r + 1},{j + 1}]": float(W[r, j])
+                          for r in range(W.shape[0]) for j in range(W.shape[1])})
+        overrides.update(scenario.controller)
+        params.update(overrides)
+        try:
+            build_law(params, regions)  # fail here with the reason, before any FMU loads
+        except ValueError as exc:
+            set_here = [k for k, _ in scenario.overridden if k.startswith("controller.")]
+            where = ", ".join(scenario.origin(k) for k in set_here) or scenario.source
+            raise ScenarioError(f"{where}: the controller cannot be built: {exc}") from None
+    else:  # only what the user gives it: our gains and W would be refused, or worse
+        overrides = dict(scenario.controller)
     _check_ranges(scenario)
     production = load_production(scenario.production) if scenario.production \
         else load_production()
     return LoopSetup(scenario, plant_params, dict(scenario.plant), overrides, params, W,
                      production, scenario.start, scenario.step, scenario.n_steps, regions,
                      geometry_file(scenario))
+
+
+def _plant_parameters(scenario: Scenario, known) -> PlantParameters:
+    unknown = sorted(set(scenario.plant) - set(known))
+    if unknown:
+        close = not_a_parameter(unknown[0], known, "plant")
+        raise ScenarioError(f"{scenario.origin('plant.' + unknown[0])}: {close} (known: "
+                            f"{', '.join(known)})")
+    try:
+        return PlantParameters(**_plant_kwargs(scenario.plant))
+    except (TypeError, ValueError) as exc:
+        # PlantParameters names the field first: "diffusivity must be positive, ..."
+        name = str(exc).split()[0]
+        where = scenario.origin(f"plant.{name}") if name in scenario.plant else \
+            f"{scenario.source}: plant"
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def _check_ranges(scenario: Scenario) -> None:
@@ -162,6 +183,8 @@ def _check_ranges(scenario: Scenario) -> None:
     from controller_fmu.table import RANGES as CONTROLLER
     from plant_fmu.fmu import RANGES as PLANT
     for section, ranges in (("plant", PLANT), ("controller", CONTROLLER)):
+        if not ours(scenario, section):
+            continue  # that FMU declares its own ranges
         for name, value in getattr(scenario, section).items():
             r = ranges.get(name.split("[")[0])  # W[1,2]: W's range
             if r and not r["min"] <= value <= r["max"]:

@@ -3,7 +3,8 @@ checked against the model descriptions when the FMUs are loaded.
 
 A connection is refused, with every problem named in one message, when an instance or
 a variable does not exist, the source is not an output, the target is not an input,
-the types or the units differ, or a target is fed twice (by two connections, or by a
+the types differ or both declare units that differ (an FMU that declares none is taken
+in the other's), or a target is fed twice (by two connections, or by a
 connection and the scenario).
 """
 from __future__ import annotations
@@ -67,9 +68,8 @@ def check(connections: list[Connection], external: list[str], variables: dict[st
         if src is not None and dst is not None:
             if src.type != dst.type:
                 problems.append(f"{c}: type {src.type} does not match {dst.type}")
-            if (src.unit or "1") != (dst.unit or "1"):
-                problems.append(f"{c}: unit {src.unit or '1'} does not match "
-                                f"{dst.unit or '1'}")
+            if src.unit and dst.unit and src.unit != dst.unit:  # undeclared: taken as is
+                problems.append(f"{c}: unit {src.unit} does not match {dst.unit}")
     for target in external:
         lookup(target, "input", "scenario input")
         feed(target, "the scenario")

@@ -49,6 +49,9 @@ def _run_into(scenario, out, fmus, build, observers, checkpoint_every, cache) ->
     csv = CsvObserver(out / "results.csv", scenario.record_every,
                       keep_partial=bool(checkpoint_every), background=True, publish=False)
     extra = []
+    if checkpoint_every and scenario.fmus:
+        raise ValueError(f"{scenario.source}: --checkpoint-every runs our FMUs only (a resume "
+                         f"checks their identity); this scenario's [fmus] names others")
     if checkpoint_every:
         paths = locate_fmus(fmus, build, geometry=scenario.geometry)
         run = {"scenario": _with_its_weights(scenario).to_json(),
@@ -118,7 +121,7 @@ def _resume(out: Path, observers, fmu_dir: Path, build: bool) -> Result:
         table = _complete(csv, scenario, result)
         result.save(out, results=False)
         csv.publish()
-    return Result(table, result.summary, None, result.baseline)
+    return Result(table, result.summary, None, result.baseline, result.events_map)
 
 
 def _recorded_scenario(out: Path, run: dict) -> tuple[Scenario, Scenario]:

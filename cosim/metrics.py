@@ -153,7 +153,8 @@ class LoopMetrics(Observer):
         self.y_R, self.r_R = c["plant.y_R[1]"], c["controller.r_R[1]"]
         self.Q = [c[f"controller.Q[{j + 1}]"] for j in range(n_wells)]
         self.D = [c[f"controller.D[{r + 1}]"] for r in range(n_r)]
-        self.events, self.u_mean = c["plant.events"], c["plant.u_mean"]
+        # a plant not ours may give neither (cosim.foreign): reported absent, not 0
+        self.events, self.u_mean = c.get("plant.events"), c.get("plant.u_mean")
         self.by_region = [c[f"plant.events_region[{i + 1}]"]
                           for i in range(len(self.region_names))]
         if self.limits:
@@ -238,15 +239,18 @@ class LoopMetrics(Observer):
             "demand_volume_Mm3": a["demand_sum"] / 1e6,
             "balance_gap_Mm3": a["gap"] / 1e6,
             "balance_gap_relative": a["gap"] / a["demand_volume"] if a["demand_volume"] else 0.0,
-            "events": float(self.last[self.events] - self.first[self.events]),
+            "events": None if self.events is None
+            else float(self.last[self.events] - self.first[self.events]),
             "events_by_region": {name: float(self.last[c] - self.first[c])
                                  for name, c in zip(self.region_names, self.by_region)},
             "sr_region_rate_times_time_events": a["y_R_integral"],
             "net_injection_share_while_extracting": a["n_injecting"] / a["n_applied"]
             if a["n_applied"] else 0.0,
             "physical_total_Mm3": (a["demand_sum"] + a["gap"]) / 1e6,
-            "u_mean_start_MPa": float(self.first[self.u_mean] / MPA),
-            "u_mean_end_MPa": float(self.last[self.u_mean] / MPA),
+            "u_mean_start_MPa": None if self.u_mean is None
+            else float(self.first[self.u_mean] / MPA),
+            "u_mean_end_MPa": None if self.u_mean is None
+            else float(self.last[self.u_mean] / MPA),
         }
         if not a["n_after"]:
             out.update({k: None for k in out if "after_transient" in k})

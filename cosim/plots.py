@@ -90,15 +90,19 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     name = s.get("scenario", "")
     if s.get("kind") == "history":
         return [_history(out_dir, data, year, name, s)]
-    base = _View(result.baseline)
-    base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
+    base = base_year = None
+    if result.baseline is not None:  # a plant not ours has none (cosim.foreign)
+        base = _View(result.baseline)
+        base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
     regions = _regions(s)
+    m_u = len(data.matching("plant.y_u"))
     jobs = [lambda: _outputs(out_dir, data, year, name, regions),
-            lambda: _wells(out_dir, data, year, name, regions),
-            lambda: _error_norm(out_dir, data, year, s),
-            lambda: _events(out_dir, data, year, base, base_year, s)]
-    if s.get("kind") == "open-loop":  # no controller, no tracking error
-        del jobs[2]
+            lambda: _wells(out_dir, data, year, name, regions)]
+    # an open loop has no controller; a controller not ours may give no sigma
+    if f"controller.sigma[{m_u + 1}]" in result.table:
+        jobs.append(lambda: _error_norm(out_dir, data, year, s))
+    if "plant.events" in result.table:  # a plant not ours may count none
+        jobs.append(lambda: _events(out_dir, data, year, base, base_year, s))
     if processes < 2:
         return [job() for job in jobs]
     _pyplot()  # imported once, before the fork
@@ -286,13 +290,15 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     events = data.drawn(data.full("plant.events") - data.full("plant.events")[0])
     how = "open loop" if summary.get("kind") == "open-loop" else "controlled"
     ax.plot(year, events, label=f"{how}, whole reservoir ({summary['events']:.0f})")
-    base = baseline.drawn(baseline.full("baseline.events")
-                          - baseline.full("baseline.events")[0])
-    ax.plot(base_year, base, label=f"uncontrolled: historical extraction "
-                                   f"({summary['events_uncontrolled']:.0f})")
-    R_star = summary["background_rate_events_per_yr"] / SECONDS_PER_YEAR
-    ax.plot(year, R_star * data.x(data.full("time")), "--", label=f"background rate alone, R* t "
-                                                     f"({summary['events_background']:.0f})")
+    if baseline is not None:
+        base = baseline.drawn(baseline.full("baseline.events")
+                              - baseline.full("baseline.events")[0])
+        ax.plot(base_year, base, label=f"uncontrolled: historical extraction "
+                                       f"({summary['events_uncontrolled']:.0f})")
+    if summary["events_background"] is not None:  # our plant's R* (not another plant's)
+        R_star = summary["background_rate_events_per_yr"] / SECONDS_PER_YEAR
+        ax.plot(year, R_star * data.x(data.full("time")), "--",
+                label=f"background rate alone, R* t ({summary['events_background']:.0f})")
     ax.set_ylim(bottom=0)
     ax.set_ylabel("cumulative events")
     ax.set_title(f"{summary['scenario']}: cumulative events, whole reservoir (linear) and "

@@ -148,6 +148,11 @@ class Scenario:
     #: e.g. ("plant.diffusivity", "--set"): errors then name what the user typed
     overridden: tuple[tuple[str, str], ...] = ()
     feedforward: Feedforward = Feedforward()
+    #: ``[fmus]``: another plant or controller FMU than ours (absolute paths; a key
+    #: absent: ours), :mod:`cosim.foreign`
+    fmus: dict = field(default_factory=dict)
+    #: ``[connections]``: our port name -> that FMU's variable, where they differ
+    connections: dict = field(default_factory=dict)
 
     def origin(self, key: str) -> str:
         """Where the parameter ``key`` (``plant.NAME``) comes from, for an error message:
@@ -351,7 +356,7 @@ class _Reader:
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
                  "weights", "references", "geometry", "production", "sweep", "seismicity",
-                 "feedforward"}
+                 "feedforward", "fmus", "connections"}
         self.only(d, "", known)
         # the fields every kind has, each read whatever the others' errors: a missing
         # start hid a bad step, and the user fixed one a run
@@ -406,7 +411,13 @@ class _Reader:
                 seismicity=self.seismicity(refs.get("seismicity", {})),
                 sweep=self.sweep(),
                 feedforward=self.feedforward(common["plant"]),
+                fmus=self.fmus(), connections=self.connections(),
             )
+        if kind != "closed-loop":
+            for key in ("fmus", "connections"):
+                if key in d:
+                    raise self.error(key, f"only a closed-loop scenario runs other FMUs "
+                                          f"than ours (this one is {kind})")
         if s.spin_up and s.start < self.production_data.start:
             raise self.error("start", f"{s.start_date} is before the production data's first "
                                       f"year, {self.production_data.years[0]:.0f}, where the "
@@ -494,6 +505,35 @@ class _Reader:
             except ValueError as exc:  # the mesh's checks know no file
                 raise self.error("geometry", f"{path}: {exc}") from None
         return path
+
+    def fmus(self) -> dict:
+        """``[fmus]``: ``plant`` and ``controller``, each the path of an FMU (relative to
+        the scenario's folder) to run in place of ours."""
+        table, out = self.table("fmus", ("plant", "controller")), {}
+        for key, value in table.items():
+            if not isinstance(value, str):
+                raise self.error(f"fmus.{key}", f"expected the path of an .fmu file, got "
+                                                f"{value!r}")
+            path = (self.path.parent / value).resolve()
+            if not path.is_file():
+                raise self.error(f"fmus.{key}", f"no such file {value!r} (looked for {path})")
+            out[key] = str(path)
+        return out
+
+    def connections(self) -> dict:
+        """``[connections]``: ``"controller.Q[1]" = "u[1]"``, our port name to the
+        variable of the FMU that takes its place."""
+        table, out = self.table("connections"), {}
+        for key, value in table.items():
+            section, dot, name = key.partition(".")
+            if section not in ("plant", "controller") or not dot or not name:
+                raise self.error(f"connections.{key}", "expected plant.PORT or "
+                                                       "controller.PORT, our port's name")
+            if not isinstance(value, str) or not value:
+                raise self.error(f"connections.{key}", f"expected the name of that FMU's "
+                                                       f"variable, got {value!r}")
+            out[key] = value
+        return out
 
     def production(self) -> str | None:
         """The production file, read now so that its errors name this field."""

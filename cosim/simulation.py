@@ -42,11 +42,12 @@ from reservoir.production import OBSERVED_EVENTS, WINDOW, history_steps, load_pr
 from reservoir.regions import output_regions
 from reservoir.units import SECONDS_PER_YEAR
 
-from . import closed_loop
+from . import closed_loop, foreign
+from .connections import Connection
 from .durations import parse_duration
 from .event_map import EventMap, from_blob, geometry_bytes
 from .fmu_instance import FmuInstance
-from .fmus import locate_fmus
+from .fmus import CLOSED_LOOP, locate_fmus
 from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
 from .metrics import LoopMetrics, PressureLimits
@@ -157,10 +158,19 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     m_u = regions.m - 1
     wall = time.perf_counter()
     plant_path = controller_path = None
+    our_plant, our_controller = foreign.ours(scenario, "plant"), \
+        foreign.ours(scenario, "controller")
     if engine == "fmu":
-        plant_path, controller_path = locate_fmus(fmus, build, geometry=scenario.geometry)
-    spin = _spin_up(setup, engine, plant_path, cache) if resume is None else \
-        SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
+        plant_path, controller_path = _loop_fmus(setup, fmus, build)
+    elif scenario.fmus:
+        raise ValueError("the in-process engine runs our models only: a scenario with "
+                         "[fmus] runs through the FMUs (engine='fmu')")
+    if resume is not None:
+        spin = SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
+    elif our_plant:
+        spin = _spin_up(setup, engine, plant_path, cache)
+    else:
+        spin = foreign_start(plant_path, setup)
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
     schedule = None
     if scenario.feedforward.on:
@@ -172,8 +182,9 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     pp = setup.plant_params
     metrics = LoopMetrics(m_u, regions.n, setup.n_r, setup.W, p["gamma10"], p["R0star"],
                           scenario.transient, scenario.step, setup.n_steps * scenario.step,
-                          _event_region_names(setup.geometry),
-                          PressureLimits(pp.u_lower, pp.u_upper, regions.total_area))
+                          _event_region_names(setup.geometry) if our_plant else (),
+                          PressureLimits(pp.u_lower, pp.u_upper, regions.total_area)
+                          if our_plant else None)
     if resume:
         metrics.set_state(*resume.metrics)
     recorder = Recorder(scenario.record_every if record else 0)
@@ -190,9 +201,17 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
         with FmuInstance(plant_path, "plant") as plant, \
                 FmuInstance(controller_path, "controller") as controller:
             instances = {"plant": plant, "controller": controller}
-            master = Master(instances, closed_loop.connections(m_u, regions.n),
-                            closed_loop.external_inputs(m_u, n_ff), scenario.ordering)
-            columns, units = master.columns, master.units
+            names = foreign.Names.of(scenario)
+            fed = _fed_inputs(closed_loop.external_inputs(m_u, n_ff), setup.n_r, names,
+                              controller)
+            external = external[:, fed]
+            master = Master(instances, [Connection(names.theirs(c.source),
+                                                   names.theirs(c.target))
+                                        for c in closed_loop.connections(m_u, regions.n)],
+                            [names.theirs(e) for e in
+                             np.array(closed_loop.external_inputs(m_u, n_ff))[fed]],
+                            scenario.ordering)
+            columns, units = [names.column(c) for c in master.columns], master.units
             dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                                  spin.baseline)
             parameters = {"plant": setup.plant_overrides,
@@ -205,11 +224,12 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                     master.initialize(setup.t0, setup.t_end, parameters, external[0],
                                       {"plant": spin.state} if spin.state else None)
                 master.simulate(grid, external, dispatch, first)
-                end_state.append(master.export_state()["plant"])
+                if our_plant:  # a plant not ours keeps no map
+                    end_state.append(plant.get_state_bytes())
             end_state: list[bytes] = []
             steps_wall = _observed(dispatch, run)
         events_map = from_blob(end_state[0], scenario.geometry, setup.plant_params.refinement,
-                               _clock_start(setup), setup.t_end)
+                               _clock_start(setup), setup.t_end) if end_state else None
     else:
         columns, units = inprocess_columns(closed_loop.external_inputs(m_u, n_ff), setup)
         dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
@@ -223,8 +243,10 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     loop_wall = time.perf_counter() - loop_wall
     summary = _summary(setup, metrics, spin, engine, start.storage)
     if engine == "fmu":  # what a checkpoint's run.json records of them, too
-        from .fmus import fmu_identities
-        summary["fmus"] = fmu_identities((plant_path, controller_path), scenario.geometry)
+        summary["fmus"] = _identities(setup, plant_path, controller_path)
+    if scenario.fmus:
+        summary.update(foreign.summary_notes(
+            scenario, our_plant, setup.scenario.pressure.target != scenario.pressure.target))
     if schedule is not None:
         from .open_loop import design_figures
         summary["feedforward_design"] = design_figures(schedule.summary)
@@ -232,6 +254,70 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
     return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline,
                   events_map)
+
+
+def _loop_fmus(setup, fmu_dir, build: bool) -> tuple[Path, Path]:
+    """The plant's and the controller's FMU: ours (built when stale) unless the scenario
+    names another (:mod:`cosim.foreign`, whose ports are checked here, before any work)."""
+    s = setup.scenario
+    mine = [n for n, inst in zip(CLOSED_LOOP, foreign.INSTANCES) if foreign.ours(s, inst)]
+    located = dict(zip(mine, locate_fmus(fmu_dir, build, names=tuple(mine),
+                                         geometry=s.geometry))) if mine else {}
+    paths = [Path(s.fmus[inst]) if inst in s.fmus else located[name]
+             for name, inst in zip(CLOSED_LOOP, foreign.INSTANCES)]
+    if s.fmus:
+        from fmpy import read_model_description
+        descriptions = {}
+        for inst, path in zip(foreign.INSTANCES, paths):
+            if inst in s.fmus:
+                try:
+                    descriptions[inst] = read_model_description(str(path))
+                except Exception as exc:  # fmpy raises several kinds for a file no FMU
+                    raise ScenarioError(f"{s.source}: fmus.{inst}: {path} is not an FMU "
+                                        f"({exc})") from None
+        foreign.check_ports(s, descriptions, setup.regions.m - 1, setup.regions.n, setup.n_r,
+                            closed_loop.feedforward_wells(setup))
+    return paths[0], paths[1]
+
+
+def _fed_inputs(external: list[str], n_r: int, names, controller) -> np.ndarray:
+    """The indices of the scenario's inputs to feed: all for our controller; for another,
+    the demand rows beyond the scenario's only where it has them (D[2] of a one-row
+    scenario is 0 throughout)."""
+    keep = []
+    for k, e in enumerate(external):
+        row = e.startswith("controller.D[") and int(e[len("controller.D["):-1]) > n_r
+        if not row or names.theirs(e).partition(".")[2] in controller.variables:
+            keep.append(k)
+    return np.array(keep, dtype=np.intp)
+
+
+def _identities(setup, plant_path: Path, controller_path: Path) -> dict:
+    from .fmus import fmu_identity
+    return {name: fmu_identity(path, name, setup.scenario.geometry)
+            if foreign.ours(setup.scenario, inst) else foreign.file_identity(path)
+            for name, inst, path in zip(CLOSED_LOOP, foreign.INSTANCES,
+                                        (plant_path, controller_path))}
+
+
+def foreign_start(plant_path: Path, setup) -> SpinUp:
+    """A plant not ours at t0, from its own initial state: its outputs there (no spin-up,
+    no baseline). u_mean, if it gives none, is the mean of its region pressures (what
+    the initial-mean references use)."""
+    wall = time.perf_counter()
+    names = foreign.Names.of(setup.scenario)
+    m_u = setup.regions.m - 1
+    ports = [f"y_u[{i + 1}]" for i in range(m_u)] + ["y_R[1]"]
+    with FmuInstance(plant_path, "plant-t0") as plant:
+        plant.setup(setup.t0, setup.t_end)
+        plant.set(setup.plant_overrides)
+        plant.enter_initialization()
+        plant.exit_initialization()
+        values = plant.get([names.theirs(f"plant.{p}").partition(".")[2] for p in ports])
+        u_mean = plant.get(["u_mean"])[0] if "u_mean" in plant.variables else \
+            float(np.mean(values[:m_u]))
+    outputs = dict(zip(ports, values.tolist()), u_mean=float(u_mean))
+    return SpinUp(outputs, None, None, time.perf_counter() - wall)
 
 
 def _clock_start(setup) -> float:
@@ -292,7 +378,8 @@ def _summary(setup, metrics: LoopMetrics, spin: SpinUp, engine: str, storage: fl
         "ordering": s.ordering,
         "start_date": s.start_date.isoformat(), "start_time_s": float(setup.t0),
         "step_s": s.step, "steps": setup.n_steps, "duration_yr": duration / SECONDS_PER_YEAR,
-        "record_every": s.record_every, "refinement": setup.plant_params.refinement,
+        "record_every": s.record_every,
+        "refinement": setup.plant_params.refinement if foreign.ours(s, "plant") else None,
         "demand_rows": setup.n_r, "seismicity_start": s.seismicity_start,
         "geometry": setup.geometry, "region_names": list(setup.regions.names),
         **provenance(s),
@@ -301,10 +388,13 @@ def _summary(setup, metrics: LoopMetrics, spin: SpinUp, engine: str, storage: fl
     # With no-flux boundaries beta h A d(u_mean)/dt = sum_j Q_j: what the demand alone
     # would do to the mean pressure, next to what the wells did (u_mean_end - start).
     out["u_mean_change_implied_by_demand_MPa"] = out["demand_volume_Mm3"] * 1e6 / storage / 1e6
-    events = spin.baseline["baseline.events"]
+    ours = foreign.ours(s, "plant")
+    if not ours:  # our plant's storage and R*: nothing to do with another plant
+        out["u_mean_change_implied_by_demand_MPa"] = None
+    events = spin.baseline["baseline.events"] if spin.baseline is not None else None
     out.update({
-        "events_uncontrolled": float(events[-1] - events[0]),
-        "events_background": R_star * duration,
+        "events_uncontrolled": None if events is None else float(events[-1] - events[0]),
+        "events_background": R_star * duration if ours else None,
         "background_rate_events_per_yr": R_star * SECONDS_PER_YEAR,
         "weights": setup.W.tolist(),
     })
