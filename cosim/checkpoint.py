@@ -218,7 +218,8 @@ def verified(out_dir: Path, run: dict, n_steps: int, step: float,
     if rows.lines != 2 + recorded:  # the two header lines, then rows 0, every, ... up to k
         raise CheckpointError(f"{path}: step k = {k} needs {recorded} rows before it, "
                               f"{partial.name} has {rows.lines - 2}")
-    if k % record_every == 0 and not _is_row(_last_line(partial, size), arrays.get("last")):
+    if k % record_every == 0 and not _is_row(_last_line(partial, size),
+                                                  arrays.get("recorded_last")):
         raise CheckpointError(f"{path}: its state at k = {k} is not that of the last row of "
                               f"{partial.name}")
     baseline = out_dir / "baseline.csv"
@@ -263,6 +264,8 @@ class Checkpointer(Observer):
 
     def on_state(self, k: int, master) -> None:
         meta, arrays = self.run.checkpoint_state()
+        # the last row as results.csv holds it (its recorded columns), for the resume's check
+        arrays["recorded_last"] = self.run.kept(arrays["last"][None])[0]
         self.rows.extend(self.csv.partial, self.csv.sync())
         meta.update(k=k, csv_bytes=self.rows.length, run_id=self.run_id,
                     rows_sha256=self.rows.digest(), baseline_sha256=self.baseline_sha256)

@@ -61,7 +61,8 @@ def load(args):
         step=parse_duration(args.step, "--step") if args.step else None,
         duration=parse_duration(args.stop, "--stop") if args.stop else None,
         ordering={"gs": "gauss-seidel", "jacobi": "jacobi"}.get(args.ordering, args.ordering),
-        record_every=args.record_every, overrides=_set_overrides(args.set))
+        record_every=args.record_every, overrides=_set_overrides(args.set),
+        outputs=getattr(args, "outputs", None))
     if args.step:  # once the step is accepted: a refusal is one line
         _step_warning(run.step, scenario.step)
     if run.overshoot > 0.01 * run.duration:  # accepted up to GRID_OVERSHOOT, but said
@@ -730,6 +731,10 @@ def _scenario_options(p: argparse.ArgumentParser, default: str | None = None) ->
     p.add_argument("--set", action="append", metavar="SECTION.NAME=VALUE",
                    help="override an FMU parameter, e.g. plant.refinement=1, an array as "
                         "controller.K1=V1,V2,... (repeatable; over --start-values)")
+    p.add_argument("--outputs", nargs="+", metavar="PATTERN",
+                   help="record only these columns: names or glob patterns, e.g. "
+                        "'plant.y_u*' 'controller.Q*' (time always; default: all but the "
+                        "unused demand rows)")
     p.add_argument("--start-values", metavar="FILE",
                    help="FMU parameters from a TOML file ([plant], [controller] tables) or "
                         "an SSP parameter-values file (.ssv, names plant.NAME)")

@@ -47,10 +47,25 @@ class RunInfo:
     checkpoint_state: Callable[[], tuple[dict, dict]] | None = None
     #: the closed loop's uncontrolled baseline (a :class:`cosim.table.Table`), if any
     baseline: object = None
+    #: the indices of the columns the run records (:mod:`cosim.outputs`); None: all
+    recorded: list[int] | None = None
     column: dict[str, int] = field(init=False)
 
     def __post_init__(self):
         self.column = {n: i for i, n in enumerate(self.columns)}
+
+    @property
+    def recorded_columns(self) -> list[str]:
+        return self.columns if self.recorded is None else \
+            [self.columns[i] for i in self.recorded]
+
+    @property
+    def recorded_units(self) -> list[str]:
+        return self.units if self.recorded is None else [self.units[i] for i in self.recorded]
+
+    def kept(self, rows: np.ndarray) -> np.ndarray:
+        """``rows`` with the recorded columns only."""
+        return rows if self.recorded is None else rows[:, self.recorded]
 
 
 class Observer:
@@ -158,11 +173,12 @@ class Recorder(Observer):
         if not self.every:
             return
         k = np.arange(k0, k0 + len(rows))
-        self.blocks.append(rows[k % self.every == 0].copy())
-        self.last, self.last_k = rows[-1].copy(), k[-1]
+        self.blocks.append(self.run.kept(rows[k % self.every == 0]).copy())
+        self.last, self.last_k = self.run.kept(rows[-1:])[0].copy(), k[-1]
 
     def rows(self) -> np.ndarray:
-        rows = np.vstack(self.blocks) if self.blocks else np.empty((0, len(self.run.columns)))
+        rows = np.vstack(self.blocks) if self.blocks else \
+            np.empty((0, len(self.run.recorded_columns)))
         if self.last is not None and self.last_k % self.every:
             rows = np.vstack([rows, self.last])  # the last point is always kept
         return rows
@@ -194,12 +210,12 @@ class CsvObserver(Observer):
         self.length: int | None = None
 
     def on_start(self, run: RunInfo) -> None:
-        self.n_steps = run.n_steps
+        self.n_steps, self.run = run.n_steps, run
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with naming(self.partial):
             if self.resume_at is None:
                 file = open_new(self.partial, "wb")
-                file.write(csv_header(run.columns, run.units).encode())
+                file.write(csv_header(run.recorded_columns, run.recorded_units).encode())
             else:
                 file = open_existing(self.partial, "rb+")
                 file.truncate(self.resume_at)
@@ -207,17 +223,17 @@ class CsvObserver(Observer):
         self.writer = None
         if self.background:
             try:
-                self.writer = row_writer.ForkedWriter(file, len(run.columns),
+                self.writer = row_writer.ForkedWriter(file, len(run.recorded_columns),
                                                       self.partial.name)
             except OSError:  # fork refused (a process limit): the same bytes, from here
                 pass
         if self.writer is None:
-            self.writer = row_writer.InlineWriter(file, len(run.columns))
+            self.writer = row_writer.InlineWriter(file, len(run.recorded_columns))
 
     def on_block(self, k0: int, rows: np.ndarray) -> None:
         k = np.arange(k0, k0 + len(rows))
         with naming(self.partial):
-            self.writer.write(rows[(k % self.every == 0) | (k == self.n_steps)])
+            self.writer.write(self.run.kept(rows[(k % self.every == 0) | (k == self.n_steps)]))
 
     def sync(self) -> int:
         """Flush to disk; the file's length in bytes (for a checkpoint)."""

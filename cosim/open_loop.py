@@ -20,6 +20,7 @@ from . import closed_loop, signals
 from .feedforward import schedule_of
 from .event_map import from_blob
 from .fmu_instance import FmuInstance
+from .outputs import recorded
 from .fmus import locate_fmus
 from .master import Grid
 from .metrics import PressureLimits
@@ -69,7 +70,8 @@ def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
                           {"plant": spin.state} if spin.state else None)
         columns, units = master.columns, master.units
         steps_wall = time.perf_counter()
-        run_plant_alone(master, None, schedule.Q, [events, limits, recorder, *observers], grid)
+        run = run_plant_alone(master, None, schedule.Q, [events, limits, recorder, *observers],
+                              grid, recorded(columns, scenario.outputs, setup.n_r))
         steps_wall = time.perf_counter() - steps_wall
         events_map = from_blob(master.export_state()["plant"], scenario.geometry,
                                pp.refinement, _clock_start(setup), setup.t_end)
@@ -106,8 +108,8 @@ def run_open_loop(scenario: Scenario, fmus=None, observers=(), cache=None,
         "wall_time_loop_s": time.perf_counter() - loop_wall, "wall_time_steps_s": steps_wall,
         "wall_time_spin_up_s": spin.wall_s, "wall_time_s": time.perf_counter() - wall,
     }
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline,
-                  events_map)
+    return Result(Table(run.recorded_columns, run.recorded_units, recorder.rows()), summary,
+                  scenario, spin.baseline, events_map)
 
 
 def design_figures(summary: dict | None) -> dict | None:

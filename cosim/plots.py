@@ -88,25 +88,38 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     data = _View(result.table)
     year = data.x(result.years)
     name = s.get("scenario", "")
+    t = result.table
+    m_u = output_regions().m - 1 if s.get("kind") == "history" else _regions(s).m - 1
+    y_u = [f"plant.y_u[{i + 1}]" for i in range(m_u)]
     if s.get("kind") == "history":
-        return [_history(out_dir, data, year, name, s)]
+        needs = y_u + ["plant.u_mean", "plant.R_mean", "plant.y_R[1]", "plant.events"]
+        return [_history(out_dir, data, year, name, s)] if _has(t, needs) else []
     base = base_year = None
     if result.baseline is not None:  # a plant not ours has none (cosim.foreign)
         base = _View(result.baseline)
         base_year = result.years[0] + base.x(result.baseline["time"]) / SECONDS_PER_YEAR
     regions = _regions(s)
-    m_u = len(data.matching("plant.y_u"))
-    jobs = [lambda: _outputs(out_dir, data, year, name, regions),
-            lambda: _wells(out_dir, data, year, name, regions)]
-    # an open loop has no controller; a controller not ours may give no sigma
-    if f"controller.sigma[{m_u + 1}]" in result.table:
-        jobs.append(lambda: _error_norm(out_dir, data, year, s))
-    if "plant.events" in result.table:  # a plant not ours may count none
-        jobs.append(lambda: _events(out_dir, data, year, base, base_year, s))
+    r_u = [f"controller.r_u[{i + 1}]" for i in range(m_u)]
+    commands = "controller" if "controller.Q[1]" in t else "plant"  # closed or open loop
+    wells = [f"{commands}.Q[{j + 1}]" for j in range(regions.n)]
+    # each figure where the run recorded what it draws (--outputs may keep less); an open
+    # loop has no controller, a controller not ours may give no sigma, a plant not ours
+    # may count no events
+    figures = [(y_u + ["plant.y_R[1]"] + (r_u if "controller.r_R[1]" in t else []),
+                lambda: _outputs(out_dir, data, year, name, regions)),
+               (wells, lambda: _wells(out_dir, data, year, name, regions)),
+               (y_u + r_u + [f"controller.sigma[{m_u + 1}]"],
+                lambda: _error_norm(out_dir, data, year, s)),
+               (["plant.events"], lambda: _events(out_dir, data, year, base, base_year, s))]
+    jobs = [job for needs, job in figures if _has(t, needs)]
     if processes < 2:
         return [job() for job in jobs]
     _pyplot()  # imported once, before the fork
     return split(jobs)  # every other figure in the child: about half of the work each
+
+
+def _has(table, names) -> bool:
+    return all(n in table for n in names)
 
 
 def warm() -> None:

@@ -153,6 +153,9 @@ class Scenario:
     fmus: dict = field(default_factory=dict)
     #: ``[connections]``: our port name -> that FMU's variable, where they differ
     connections: dict = field(default_factory=dict)
+    #: the recorded columns: names or glob patterns (:mod:`cosim.outputs`); (): all but
+    #: the unused demand rows
+    outputs: tuple[str, ...] = ()
 
     def origin(self, key: str) -> str:
         """Where the parameter ``key`` (``plant.NAME``) comes from, for an error message:
@@ -184,12 +187,18 @@ class Scenario:
     def with_options(self, step: float | None = None, duration: float | None = None,
                      ordering: str | None = None, record_every: int | None = None,
                      overrides: dict[str, dict] | None = None,
-                     origin: str = "--set") -> "Scenario":
+                     origin: str = "--set", outputs=None) -> "Scenario":
         """The command line's overrides, checked like the file's fields; ``origin`` names
         where the parameter overrides were typed (``--set``, ``set=``) in errors."""
         changes = {k: v for k, v in (("step", step), ("duration", duration),
                                      ("ordering", ordering), ("record_every", record_every))
                    if v is not None}
+        if outputs is not None:
+            if isinstance(outputs, str) or not all(isinstance(p, str) and p
+                                                   for p in outputs):
+                raise ScenarioError(f"outputs: expected a list of names or glob patterns, "
+                                    f"got {_shown(outputs)}")
+            changes["outputs"] = tuple(outputs)
         marked = dict(self.overridden)
         for section, values in _checked_overrides(overrides, origin).items():
             changes[section] = {**getattr(self, section), **values}
@@ -356,7 +365,7 @@ class _Reader:
         known = {"name", "description", "kind", "start", "duration", "step", "ordering",
                  "record_every", "transient", "spin_up", "plant", "controller", "demand",
                  "weights", "references", "geometry", "production", "sweep", "seismicity",
-                 "feedforward", "fmus", "connections"}
+                 "feedforward", "fmus", "connections", "outputs"}
         self.only(d, "", known)
         # the fields every kind has, each read whatever the others' errors: a missing
         # start hid a bad step, and the user fixed one a run
@@ -368,6 +377,7 @@ class _Reader:
             duration=lambda: self.duration(d, "duration", "duration"),
             step=lambda: self.duration(d, "step", "step", "1d"),
             record_every=lambda: self.get(d, "record_every", "record_every", int, 1),
+            outputs=lambda: self.outputs(d),
             plant=lambda: self.parameters("plant"),
             geometry=self.geometry,
             production=self.production,
@@ -505,6 +515,14 @@ class _Reader:
             except ValueError as exc:  # the mesh's checks know no file
                 raise self.error("geometry", f"{path}: {exc}") from None
         return path
+
+    def outputs(self, d: dict) -> tuple[str, ...]:
+        """``outputs = ["plant.y_u*", ...]``: the recorded columns (:mod:`cosim.outputs`)."""
+        patterns = self.get(d, "outputs", "outputs", list, [])
+        bad = [p for p in patterns if not isinstance(p, str) or not p]
+        if bad:
+            raise self.error("outputs", f"expected names or glob patterns, got {bad[0]!r}")
+        return tuple(patterns)
 
     def fmus(self) -> dict:
         """``[fmus]``: ``plant`` and ``controller``, each the path of an FMU (relative to

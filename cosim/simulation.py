@@ -11,7 +11,9 @@ Keyword arguments, after FMPy's ``simulate_fmu``:
     against);
   * ``step``, ``stop`` [s or a duration string such as ``"6h"``, ``"5y"``], ``ordering``,
     ``record_every``: the scenario's fields, overridden;
-  * ``set``: FMU parameters, ``{"plant.diffusivity": 0.01, "controller.l": -0.5}``;
+  * ``set``: FMU parameters, ``{"plant.diffusivity": 0.01, "controller.l": -0.5}``, an
+    array as a list (``{"controller.K1": [0.02] * 6}``);
+  * ``outputs``: the recorded columns, names or glob patterns (:mod:`cosim.outputs`);
   * ``observers``: :mod:`cosim.observers` objects that see every row (the one extension
     point: progress, files, checkpoints, your own metrics);
   * ``cache``: a :class:`cosim.cache.SpinUpCache` that keeps spin-ups and baselines;
@@ -52,6 +54,7 @@ from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
 from .metrics import LoopMetrics, PressureLimits
 from .observers import Dispatch, Observer, ProgressObserver, Recorder, RunInfo
+from .outputs import recorded
 from .provenance import provenance
 from .result import Result
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -75,11 +78,11 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
              ordering: str | None = None, record_every: int | None = None,
              set: dict | None = None, observers=(), cache=None,
              fmus: str | Path | None = None, build: bool = True, record: bool = True,
-             blas_threads: int | None = 1, progress=False) -> Result:
+             blas_threads: int | None = 1, progress=False, outputs=None) -> Result:
     """``progress``: True for a bar on stderr, or a callable ``(done, total)`` called
     about 200 times over the run."""
     s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
-                      record_every=record_every, set=set)
+                      record_every=record_every, set=set, outputs=outputs)
     if progress:
         from .progress import Progress
         bar = progress if callable(progress) else Progress(s.name, True)
@@ -104,7 +107,7 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
 
 
 def scenario_with(scenario, step=None, stop=None, ordering=None, record_every=None,
-                  set=None) -> Scenario:
+                  set=None, outputs=None) -> Scenario:
     """The scenario with the keyword overrides applied and checked."""
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     seconds = lambda v, what: parse_duration(v, what) if isinstance(v, str) else \
@@ -118,7 +121,7 @@ def scenario_with(scenario, step=None, stop=None, ordering=None, record_every=No
     ordering = {"gs": "gauss-seidel"}.get(ordering, ordering)
     return s.with_options(step=seconds(step, "step"), duration=seconds(stop, "stop"),
                           ordering=ordering, record_every=record_every,
-                          overrides=overrides or None, origin="set=")
+                          overrides=overrides or None, origin="set=", outputs=outputs)
 
 
 # ----- the closed loop -----------------------------------------------------------------------
@@ -252,8 +255,9 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
         summary["feedforward_design"] = design_figures(schedule.summary)
     summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, spin.baseline,
-                  events_map)
+    run = dispatch.run
+    return Result(Table(run.recorded_columns, run.recorded_units, recorder.rows()), summary,
+                  scenario, spin.baseline, events_map)
 
 
 def _loop_fmus(setup, fmu_dir, build: bool) -> tuple[Path, Path]:
@@ -353,7 +357,8 @@ def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
 
 def _dispatch(observers, columns, units, setup, first, checkpoint_state, baseline):
     return Dispatch(observers, RunInfo(columns, units, setup.t0, setup.n_steps, setup.step,
-                                       first, checkpoint_state, baseline))
+                                       first, checkpoint_state, baseline,
+                                       recorded(columns, setup.scenario.outputs, setup.n_r)))
 
 
 def _observed(dispatch: Dispatch, run) -> float:
@@ -485,8 +490,8 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
     with FmuInstance(plant_path, "plant") as plant:
         master = plant_alone(plant)
         master.initialize(t0, stop, {"plant": scenario.plant}, fed_before_each_step(fluxes)[0])
-        run_plant_alone(master, t, fluxes, [window, recorder, limits, *clock, *observers])
-        columns, units = master.columns, master.units
+        run = run_plant_alone(master, t, fluxes, [window, recorder, limits, *clock, *observers],
+                              recorded=recorded(master.columns, scenario.outputs, 0))
         events_map = from_blob(master.export_state()["plant"], None,
                                _plant_value(scenario, "refinement"),
                                WINDOW[0] if background else t0, float(t[-1]))
@@ -503,4 +508,5 @@ def _history(scenario: Scenario, fmus, observers, build: bool) -> Result:
         **limits.summary(),
         "wall_time_s": time.perf_counter() - wall,
     }
-    return Result(Table(columns, units, recorder.rows()), summary, scenario, None, events_map)
+    return Result(Table(run.recorded_columns, run.recorded_units, recorder.rows()), summary,
+                  scenario, None, events_map)

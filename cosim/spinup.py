@@ -128,9 +128,10 @@ class _Baseline(Observer):
 
 
 def run_plant_alone(master: Master, times: np.ndarray, fluxes: np.ndarray, observers=(),
-                    grid: Grid | None = None) -> None:
+                    grid: Grid | None = None, recorded: list[int] | None = None) -> RunInfo:
+    """``recorded``: the columns the run records (:mod:`cosim.outputs`; None: all)."""
     grid = grid or Grid(times)
-    run = RunInfo(master.columns, master.units, grid.t0, grid.n)
+    run = RunInfo(master.columns, master.units, grid.t0, grid.n, recorded=recorded)
     dispatch = Dispatch(observers, run)
     dispatch.start()
     completed = False
@@ -139,6 +140,7 @@ def run_plant_alone(master: Master, times: np.ndarray, fluxes: np.ndarray, obser
         completed = True
     finally:
         dispatch.end(completed)
+    return run
 
 
 def spin_up_fmu(plant_fmu: Path, setup: LoopSetup, baseline: bool = True) -> SpinUp:

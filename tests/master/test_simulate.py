@@ -46,7 +46,8 @@ def test_result_holds_named_columns_with_units_and_the_run(short_scenario, fmu_d
 def test_observers_see_exactly_the_rows_of_the_result(short_scenario, fmu_dir):
     class Keep(Observer):
         def on_start(self, run):
-            self.columns, self.steps, self.blocks = run.columns, [], []
+            self.columns, self.steps, self.blocks = run.recorded_columns, [], []
+            self.kept = run.kept
 
         def on_step(self, k, t, row):
             self.steps.append((k, t, row.copy()))
@@ -59,8 +60,9 @@ def test_observers_see_exactly_the_rows_of_the_result(short_scenario, fmu_dir):
     keep = Keep()
     r = cosim.simulate(short_scenario, fmus=fmu_dir, observers=[keep])
     assert keep.completed and keep.columns == r.names
-    assert np.array_equal(np.vstack(keep.blocks), r.table.rows)
-    assert np.array_equal(np.array([s[2] for s in keep.steps]), r.table.rows)
+    # observers see every column; the result holds the recorded ones
+    assert np.array_equal(keep.kept(np.vstack(keep.blocks)), r.table.rows)
+    assert np.array_equal(keep.kept(np.array([s[2] for s in keep.steps])), r.table.rows)
     assert [s[1] for s in keep.steps] == [short_scenario.start + s[0] * short_scenario.step
                                           for s in keep.steps]
 
