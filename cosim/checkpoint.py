@@ -233,9 +233,13 @@ def verified(out_dir: Path, run: dict, n_steps: int, step: float,
 
 
 def _is_row(line: bytes, row) -> bool:
-    """Whether a results line holds ``row``'s numbers as the results file writes them."""
+    """Whether a results line holds ``row``'s numbers as the results file writes them
+    (after time, the date of :mod:`cosim.dates`, which the time determines)."""
+    fields = line.split(b",")
+    if row is not None and len(fields) == len(row) + 1:
+        del fields[1]
     try:
-        values = np.array([float(x) for x in line.split(b",")])
+        values = np.array([float(x) for x in fields])
     except ValueError:
         return False
     return row is not None and values.shape == np.shape(row) and \

@@ -14,6 +14,7 @@ import time
 import zipfile
 from pathlib import Path
 
+from .messages import LEVELS, configure, log, shows  # light: logging only
 from .progress import Progress  # light: sys and time only
 
 DEFAULT_FMU_DIR = Path("fmus")
@@ -67,9 +68,9 @@ def load(args):
         _step_warning(run.step, scenario.step)
     if run.overshoot > 0.01 * run.duration:  # accepted up to GRID_OVERSHOOT, but said
         from .durations import shown_duration
-        print(f"warning: {run.n_steps} steps of {shown_duration(run.step)} run to "
-              f"{shown_duration(run.n_steps * run.step)}, {shown_duration(run.overshoot)} "
-              f"beyond the duration", file=sys.stderr)
+        log.warning(f"{run.n_steps} steps of {shown_duration(run.step)} run to "
+                    f"{shown_duration(run.n_steps * run.step)}, "
+                    f"{shown_duration(run.overshoot)} beyond the duration")
     return run
 
 
@@ -77,11 +78,10 @@ def _step_warning(step: float, scenario_step: float) -> None:
     from .durations import shown_duration
     ratio = step / scenario_step
     if ratio > 10 or ratio < 0.1:
-        print(f"warning: --step {shown_duration(step)} is {ratio:.3g} times the scenario's "
-              f"step ({shown_duration(scenario_step)}): "
-              + ("the sampled law chatters with a band that grows with the step"
-                 if ratio > 1 else f"the run takes {1 / ratio:.3g} times as many steps"),
-              file=sys.stderr)
+        log.warning(f"--step {shown_duration(step)} is {ratio:.3g} times the scenario's "
+                    f"step ({shown_duration(scenario_step)}): "
+                    + ("the sampled law chatters with a band that grows with the step"
+                       if ratio > 1 else f"the run takes {1 / ratio:.3g} times as many steps"))
 
 
 def _out(args, scenario, suffix: str = "") -> Path:
@@ -98,7 +98,14 @@ def _out(args, scenario, suffix: str = "") -> Path:
 
 
 def _say(text: str) -> None:
-    print(f"cosim: {text}", file=sys.stderr, flush=True)
+    log.info(text)
+
+
+def _bar(args) -> bool:
+    """A progress bar: on a terminal unless --quiet, or asked for with --progress; never
+    below --log-level info."""
+    return shows("info") and (not getattr(args, "quiet", False) and sys.stderr.isatty()
+                              or getattr(args, "progress", False))
 
 
 def _fmus_ready(args, names=None, geometry=None) -> None:
@@ -155,6 +162,7 @@ def cmd_run(args) -> int:
 
 
 def _run(args, scenario, out: Path, run_into):
+    from .fmi_log import fmi_calls_to
     from .observers import ProgressObserver
     every = None
     if args.checkpoint_every:
@@ -168,28 +176,30 @@ def _run(args, scenario, out: Path, run_into):
     _checked(scenario)
     names = ("ReservoirPlant",) if scenario.kind != "closed-loop" else None
     _fmus_ready(args, names, scenario.geometry)
-    progress = Progress(scenario.name, not args.quiet and sys.stderr.isatty() or args.progress)
-    result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)], every,
-                      cache=cache)
+    progress = Progress(scenario.name, _bar(args))
+    with fmi_calls_to(args.fmi_log):
+        result = run_into(scenario, out, args.fmus, False, [ProgressObserver(progress)],
+                          every, cache=cache)
     if cache:
         cache.save_weights()
         if cache.failure:
-            print(f"warning: the spin-up cache was not kept ({cache.failure}); the next run "
-                  f"spins up again (XDG_CACHE_HOME moves the cache, --no-cache skips it)",
-                  file=sys.stderr)
+            log.warning(f"the spin-up cache was not kept ({cache.failure}); the next run "
+                        f"spins up again (XDG_CACHE_HOME moves the cache, --no-cache skips it)")
     return result
 
 
 def cmd_resume(args) -> int:
+    from .fmi_log import fmi_calls_to
     from .folder import resume
     from .observers import ProgressObserver
     from .output_lock import acquire
     out = Path(args.results)
     if out.is_dir():  # held to the end, over the plots too, as cosim run's
         acquire(out, "")
-    progress = Progress(out.name, not args.quiet and sys.stderr.isatty())
-    result = resume(out, [ProgressObserver(progress)], fmus=args.fmus,
-                    build=not args.no_build)
+    progress = Progress(out.name, _bar(args))
+    with fmi_calls_to(args.fmi_log):
+        result = resume(out, [ProgressObserver(progress)], fmus=args.fmus,
+                        build=not args.no_build)
     _report(result.summary)
     return _plots(args, result, out)
 
@@ -205,7 +215,7 @@ def _report(s: dict) -> None:
     from .metrics import limits_warning
     warning = limits_warning(s)  # a pressure limit crossed (summary "physical": false)
     if warning:
-        print(f"warning: {warning}", file=sys.stderr)
+        log.warning(warning)
     if s["kind"] == "history":
         events = s["events_dec1991_jan2023"]
         counted = f"{events:.1f} (observed {s['events_observed']})" if events is not None \
@@ -272,9 +282,9 @@ def _balance_warning(s: dict) -> None:
           f"injection while the demand extracts on "
           f"{100 * s['net_injection_share_while_extracting']:.0f} % of the steps")
     if abs(total - demand) > 0.1 * abs(demand):
-        print(f"warning: the wells moved {total:.4g} Mm3 where the demand asks "
-              f"{demand:.4g} Mm3 (W is not all ones, so W Q = D leaves sum Q free); the "
-              f"physical demand is not met", file=sys.stderr)
+        log.warning(f"the wells moved {total:.4g} Mm3 where the demand asks {demand:.4g} Mm3 "
+                    f"(W is not all ones, so W Q = D leaves sum Q free); the physical demand "
+                    f"is not met")
 
 
 def cmd_optimise(args) -> int:
@@ -367,7 +377,7 @@ def cmd_sweep(args) -> int:
     out = check_writable(_out(args, scenario, "-sweep"), parents=not args.out)
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
-    progress = Progress("sweep", not args.quiet and sys.stderr.isatty() or args.progress)
+    progress = Progress("sweep", _bar(args))
     result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
                    args.workers, progress, build=False)
     s = summarise(result["records"])
@@ -400,7 +410,7 @@ def cmd_study(args) -> int:
     if args.reference:  # the paper-literal run may use another geometry
         from .scenario import load_scenario
         _fmus_ready(args, None, load_scenario(args.reference).geometry)
-    progress = Progress("rate-limit", not args.quiet and sys.stderr.isatty() or args.progress)
+    progress = Progress("rate-limit", _bar(args))
     st = rate_limit_study(scenario, limits, out, args.fmus, args.reference or None,
                           args.workers, args.scheduler, progress, build=False)
     print(f"{scenario.name}: {len(limits)} limits in {st['wall_time_s']:.1f} s "
@@ -436,7 +446,7 @@ def cmd_robustness(args) -> int:
     out = check_writable(_out(args, scenario, "-robustness"), parents=not args.out)
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)
-    progress = Progress("robustness", not args.quiet and sys.stderr.isatty() or args.progress)
+    progress = Progress("robustness", _bar(args))
     st = robustness_study(scenario, args.samples, args.seed, out, args.fmus,
                           min(args.own_optima, args.samples), _seconds(args.bound_budget),
                           _seconds(args.optimum_budget), args.workers, args.scheduler,
@@ -493,7 +503,7 @@ def cmd_frontier(args) -> int:
         _checked(current)
         _fmus_ready(args, None, s.geometry)
         _fmus_ready(args, None, current.geometry)
-    progress = Progress("frontier", not args.quiet and sys.stderr.isatty() or args.progress)
+    progress = Progress("frontier", _bar(args))
     st = frontier_study(pairs, limits, out, args.fmus,
                         _seconds(args.budget) if args.budget else None,
                         _seconds(args.bound_budget), args.workers, args.scheduler, progress,
@@ -541,7 +551,7 @@ def cmd_report(args) -> int:
             raise ValueError(f"{option} {folder}: no {name} there (cosim study "
                              f"{option[2:]} writes it)")
     n = report(out, args.fmus, _levels(args.levels), not args.no_study,
-               workers=args.workers, progress=not args.quiet and sys.stderr.isatty(),
+               workers=args.workers, progress=_bar(args),
                optimal=optimal, frontier=frontier, robustness=robustness)
     total = sum(n["costs_s"].values())
     print(f"report in {out}/report.md ({total:.0f} s; figures beside it)")
@@ -741,9 +751,17 @@ def _scenario_options(p: argparse.ArgumentParser, default: str | None = None) ->
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
+def _fmi_log_option(p) -> None:
+    p.add_argument("--fmi-log", metavar="FILE", type=Path,
+                   help="write every FMI call (arguments and status) and every FMU message "
+                        "to FILE, as fmpy's call logger; outside the results folder, which "
+                        "a failed run removes")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument("--log-level", choices=LEVELS, default="info", help=_LOG_LEVEL_HELP)
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="write ReservoirPlant.fmu and SuperTwistingController.fmu "
@@ -765,6 +783,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint-every", metavar="DURATION",
                    help="write a checkpoint every DURATION of simulated time, e.g. 5y; "
                         "continue an interrupted run with cosim resume")
+    _fmi_log_option(r)
     r.set_defaults(func=cmd_run)
 
     rs = sub.add_parser("resume", help="continue a checkpointed run from its last checkpoint")
@@ -772,6 +791,7 @@ def parser() -> argparse.ArgumentParser:
     rs.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     rs.add_argument("--quiet", action="store_true", help="no progress output")
     _fmu_options(rs)  # the user's own FMUs of the run's identity, never the folder's
+    _fmi_log_option(rs)
     rs.set_defaults(func=cmd_resume)
 
     sp = sub.add_parser("ssp", help="write the closed loop of a scenario as an SSP 1.0 "
@@ -934,7 +954,14 @@ def parser() -> argparse.ArgumentParser:
                     help="the interpreter; it must be the build's Python version and import "
                          "numpy, scipy, scikit-fem and pythonfmu")
     rt.set_defaults(func=cmd_retarget)
+    for command in sub.choices.values():  # also after the command: cosim run --log-level debug
+        command.add_argument("--log-level", choices=LEVELS, default=argparse.SUPPRESS,
+                             help=_LOG_LEVEL_HELP)
     return p
+
+
+_LOG_LEVEL_HELP = ("our messages on stderr: errors only, warnings too, what the tool does "
+                   "(info, the default), how it does it and the FMUs' own logs (debug)")
 
 
 def cmd_retarget(args) -> int:
@@ -956,6 +983,8 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
     try:
         with guard:  # Ctrl-C and SIGTERM: see cosim.interrupt
             args = parser().parse_args(argv)
+            configure(args.log_level)
+            _warnings_as_messages()
             return args.func(args)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
@@ -977,6 +1006,15 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"cosim: error: {message}", file=sys.stderr)
         return 1
+
+
+def _warnings_as_messages() -> None:
+    """Python warnings (a library's, numpy's) as our warning lines, under --log-level."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        log.warning(str(message))
+    warnings.showwarning = show
 
 
 def _remove_made_folders() -> None:

@@ -22,7 +22,8 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from . import compat
+from . import compat, fmi_log
+from .messages import log, shows
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
@@ -88,9 +89,13 @@ class FmuInstance:
         # Not fmpy.logging.addLoggerProxy: it keeps the logger in one static variable, so
         # with two instances every message reached the last one (seen here). Our FMUs pass
         # the message as a printf format with no arguments ("%" escaped as "%%").
+        #: the FMI call log (:mod:`cosim.fmi_log`) open when this instance was made
+        self.call_log = fmi_log.sink()
+        logger = None if self.call_log is None else \
+            (lambda line, file=self.call_log: file.write(f"{instance_name}: {line}\n"))
         self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.description.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
+                             instanceName=instance_name, fmiCallLogger=logger)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.alive = True
         self.stepping = False
@@ -99,6 +104,8 @@ class FmuInstance:
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace").replace("%%", "%")
         self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {text}")
+        if self.call_log is not None:
+            self.call_log.write(f"{self.name}: {self.messages[-1]}\n")
 
     def vr(self, name: str) -> int:
         try:
@@ -121,7 +128,7 @@ class FmuInstance:
     def fast(self, function: str):
         """The raw ctypes fmi2 function bound to this instance, with the checks of
         :meth:`call` but without fmpy's per-call wrapper: for the stepping loop."""
-        f = compat.raw_function(self.fmu, function)
+        f = self._logged(function, compat.raw_function(self.fmu, function))
         component, messages = self.fmu.component, self.messages
 
         def call(*args):
@@ -140,10 +147,27 @@ class FmuInstance:
         floats) through fmpy's, which converts them."""
         raw = compat.raw_function(self.fmu, function)
         component = ctypes.c_void_p(self.fmu.component)
+        if self.call_log is not None:
+            return partial(self._logged(function, raw), component, *args)
         if args and all(isinstance(a, ctypes._SimpleCData | ctypes.Array) for a in args):
             unconverted = ctypes.cast(raw, ctypes.CFUNCTYPE(ctypes.c_int))
             return partial(unconverted, component, *args)
         return partial(raw, component, *args)
+
+    def _logged(self, function: str, raw):
+        """``raw``, logging each call in fmpy's format when a call log is open."""
+        if self.call_log is None:
+            return raw
+
+        def call(*args):
+            status = raw(*args)
+            # fmpy's formatter wants plain numbers where it passes them
+            shown = [a.value if isinstance(a, ctypes.c_void_p | ctypes.c_size_t) else a
+                     for a in args]
+            self.fmu._log_fmi_args(function, raw.argnames, raw.argtypes, shown, raw.restype,
+                                   status)
+            return status
+        return call
 
     def _check(self, what: str, status: int, before: int) -> None:
         errors = [m for m in self.messages[before:] if m.startswith(("[Error]", "[Fatal]"))]
@@ -221,6 +245,9 @@ class FmuInstance:
                 pass
         self.fmu.freeInstance()
         compat.forget_resources(self.unzip_dir)
+        if shows("debug"):  # what the FMU said
+            for message in self.messages:
+                log.debug(f"{self.name}: {message}")
 
     def __enter__(self):
         return self

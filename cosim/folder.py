@@ -47,7 +47,8 @@ def run_into(scenario: Scenario, out: Path, fmus: Path, build: bool = True, obse
 
 def _run_into(scenario, out, fmus, build, observers, checkpoint_every, cache) -> Result:
     csv = CsvObserver(out / "results.csv", scenario.record_every,
-                      keep_partial=bool(checkpoint_every), background=True, publish=False)
+                      keep_partial=bool(checkpoint_every), background=True, publish=False,
+                      calendar=(scenario.start_date, scenario.step))
     extra = []
     if checkpoint_every and scenario.fmus:
         raise ValueError(f"{scenario.source}: --checkpoint-every runs our FMUs only (a resume "
@@ -107,7 +108,8 @@ def _resume(out: Path, observers, fmu_dir: Path, build: bool) -> Result:
         return _run_into(recorded, out, fmu_dir, False, observers, every, None)
     meta = point.meta
     csv = CsvObserver(out / "results.csv", scenario.record_every, resume_at=meta["csv_bytes"],
-                      keep_partial=True, background=True, publish=False)
+                      keep_partial=True, background=True, publish=False,
+                      calendar=(scenario.start_date, scenario.step))
     start = Resume(meta["k"], point.states, (meta["metrics"], point.arrays),
                    meta["outputs_t0"], meta["spin_wall"], Table.from_csv(out / "baseline.csv"))
     with _cleaned_up(csv, out):

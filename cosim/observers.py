@@ -26,6 +26,9 @@ from typing import Callable
 import numpy as np
 
 from . import row_writer
+from .dates import COLUMN as DATE_COLUMN
+from .dates import UNIT as DATE_UNIT
+from .dates import row_dates
 from .files import open_existing, open_new
 from .forked import can_fork
 from .table import csv_header
@@ -194,8 +197,12 @@ class CsvObserver(Observer):
     file."""
 
     def __init__(self, path: Path, every: int = 1, resume_at: int | None = None,
-                 keep_partial: bool = False, background: bool = False, publish: bool = True):
+                 keep_partial: bool = False, background: bool = False, publish: bool = True,
+                 calendar=None):
         self.path = Path(path)
+        #: (the scenario's start, a datetime.date, and its step [s]): a date column after
+        #: time (:mod:`cosim.dates`)
+        self.calendar = calendar
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.every, self.resume_at, self.keep_partial = max(1, int(every)), resume_at, \
             keep_partial
@@ -212,10 +219,14 @@ class CsvObserver(Observer):
     def on_start(self, run: RunInfo) -> None:
         self.n_steps, self.run = run.n_steps, run
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        names, units, dates = run.recorded_columns, run.recorded_units, None
+        if self.calendar is not None:
+            names, units = [names[0], DATE_COLUMN, *names[1:]], [units[0], DATE_UNIT, *units[1:]]
+            dates = row_dates(*self.calendar)
         with naming(self.partial):
             if self.resume_at is None:
                 file = open_new(self.partial, "wb")
-                file.write(csv_header(run.recorded_columns, run.recorded_units).encode())
+                file.write(csv_header(names, units).encode())
             else:
                 file = open_existing(self.partial, "rb+")
                 file.truncate(self.resume_at)
@@ -224,11 +235,11 @@ class CsvObserver(Observer):
         if self.background:
             try:
                 self.writer = row_writer.ForkedWriter(file, len(run.recorded_columns),
-                                                      self.partial.name)
+                                                      self.partial.name, dates)
             except OSError:  # fork refused (a process limit): the same bytes, from here
                 pass
         if self.writer is None:
-            self.writer = row_writer.InlineWriter(file, len(run.recorded_columns))
+            self.writer = row_writer.InlineWriter(file, len(run.recorded_columns), dates)
 
     def on_block(self, k0: int, rows: np.ndarray) -> None:
         k = np.arange(k0, k0 + len(rows))

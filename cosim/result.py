@@ -11,6 +11,7 @@ uncontrolled baseline, the summary, and the scenario as run.
 """
 from __future__ import annotations
 
+import datetime as dt
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 from reservoir.production import EPOCH_YEAR
 from reservoir.units import SECONDS_PER_YEAR
 
+from .dates import row_dates
 from .event_map import FILE as EVENT_MAP_FILE
 from .event_map import EventMap
 from .files import atomic_write
@@ -58,6 +60,21 @@ class Result:
     def years(self) -> np.ndarray:
         return EPOCH_YEAR + (self.summary["start_time_s"] + self.time) / SECONDS_PER_YEAR
 
+    @property
+    def dates(self) -> np.ndarray:
+        """Each row's calendar date as ISO 8601 text, results.csv's date column
+        (:mod:`cosim.dates`)."""
+        dates = self._dates()
+        if dates is None:
+            raise KeyError("this result's summary has no start_date and step_s")
+        return dates(self.time)
+
+    def _dates(self):
+        if "start_date" not in self.summary or "step_s" not in self.summary:
+            return None
+        return row_dates(dt.date.fromisoformat(self.summary["start_date"]),
+                         self.summary["step_s"])
+
     def plot(self, out_dir: Path, processes: int = 1) -> list[Path]:
         from .plots import plot_result
         return plot_result(self, Path(out_dir), processes)
@@ -80,7 +97,7 @@ class Result:
             out_dir.mkdir(parents=True, exist_ok=True)
         if results:
             with naming(out_dir / "results.csv"):
-                self.table.to_csv(out_dir / "results.csv", RESULT_DIGITS)
+                self.table.to_csv(out_dir / "results.csv", RESULT_DIGITS, self._dates())
         if self.baseline is not None:
             with naming(out_dir / "baseline.csv"):
                 self.baseline.to_csv(out_dir / "baseline.csv")

@@ -38,11 +38,12 @@ _PIPE_BYTES = 1 << 20  # a block of rows fits (Linux allows this size unprivileg
 class InlineWriter:
     """Formats in the calling process; the interface of :class:`ForkedWriter`."""
 
-    def __init__(self, file, n_columns: int):
-        self.file = file
+    def __init__(self, file, n_columns: int, dates=None):
+        self.file, self.dates = file, dates
 
     def write(self, rows: np.ndarray) -> None:
-        self.file.write(format_rows(rows, RESULT_DIGITS).encode())
+        dates = None if self.dates is None else self.dates(rows[:, 0])
+        self.file.write(format_rows(rows, RESULT_DIGITS, dates).encode())
 
     def sync(self) -> int:
         self.file.flush()
@@ -59,7 +60,7 @@ class ForkedWriter:
     it has not written yet (the caller removes or truncates the file). ``name``: the
     file's, for errors (a file opened from a descriptor has none of its own)."""
 
-    def __init__(self, file, n_columns: int, name: str | None = None):
+    def __init__(self, file, n_columns: int, name: str | None = None, dates=None):
         own = getattr(file, "name", None)
         self.name = name or (os.path.basename(own) if isinstance(own, str) else "rows")
         file.flush()
@@ -74,7 +75,7 @@ class ForkedWriter:
         def child():
             os.close(rows_w)
             os.close(answers_r)
-            _child(file.fileno(), rows_r, answers_w, n_columns)
+            _child(file.fileno(), rows_r, answers_w, n_columns, dates)
         try:
             pid = fork(child)
         except OSError:  # no process to spare: the caller writes inline instead
@@ -133,11 +134,11 @@ class ForkedWriter:
         raise OSError(f"writing {self.name}: {reason}")
 
 
-def _child(fd: int, rows_r: int, answers_w: int, n_columns: int) -> None:
+def _child(fd: int, rows_r: int, answers_w: int, n_columns: int, dates) -> None:
     rows = open(rows_r, "rb")
     answers = open(answers_w, "wb", buffering=0)
     try:
-        out = InlineWriter(open(os.dup(fd), "wb"), n_columns)
+        out = InlineWriter(open(os.dup(fd), "wb"), n_columns, dates)
         row_bytes = 8 * n_columns
         while True:
             head = rows.read(_MESSAGE.size)

@@ -21,6 +21,8 @@ Keyword arguments, after FMPy's ``simulate_fmu``:
     :func:`cosim.fmus.default_fmu_dir`) and whether stale FMUs are rebuilt there;
   * ``record=False`` keeps no rows in the result (only the summary): for long runs
     whose rows the observers already take;
+  * ``fmi_log``: a file that gets every FMI call with its arguments and status, and
+    every message the FMUs log (:mod:`cosim.fmi_log`);
   * ``blas_threads``: the BLAS threads (numpy's OpenBLAS) during the run, restored after
     it; 1 by default, because the plant's small matrix products get slower, not faster,
     with a second thread on a busy machine (a 252 x 252 product took 15 us with two
@@ -29,7 +31,7 @@ Keyword arguments, after FMPy's ``simulate_fmu``:
 
 It writes no result files: what to keep is the caller's choice (``Result.save``, or a
 :class:`cosim.observers.CsvObserver` that streams the rows). The only files it touches
-are the FMUs it builds and the cache it is given.
+are the FMUs it builds, the cache it is given and the FMI log it is asked for.
 """
 from __future__ import annotations
 
@@ -48,10 +50,12 @@ from . import closed_loop, foreign
 from .connections import Connection
 from .durations import parse_duration
 from .event_map import EventMap, from_blob, geometry_bytes
+from .fmi_log import fmi_calls_to
 from .fmu_instance import FmuInstance
 from .fmus import CLOSED_LOOP, locate_fmus
 from .inprocess import inprocess_columns, run_inprocess
 from .master import Grid, Master
+from .messages import log
 from .metrics import LoopMetrics, PressureLimits
 from .observers import Dispatch, Observer, ProgressObserver, Recorder, RunInfo
 from .outputs import recorded
@@ -78,9 +82,18 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
              ordering: str | None = None, record_every: int | None = None,
              set: dict | None = None, observers=(), cache=None,
              fmus: str | Path | None = None, build: bool = True, record: bool = True,
-             blas_threads: int | None = 1, progress=False, outputs=None) -> Result:
+             blas_threads: int | None = 1, progress=False, outputs=None,
+             fmi_log: str | Path | None = None) -> Result:
     """``progress``: True for a bar on stderr, or a callable ``(done, total)`` called
     about 200 times over the run."""
+    with fmi_calls_to(fmi_log):
+        return _simulate(scenario, engine, step, stop, ordering, record_every, set,
+                         observers, cache, fmus, build, record, blas_threads, progress,
+                         outputs)
+
+
+def _simulate(scenario, engine, step, stop, ordering, record_every, set, observers, cache,
+              fmus, build, record, blas_threads, progress, outputs) -> Result:
     s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
                       record_every=record_every, set=set, outputs=outputs)
     if progress:
@@ -163,8 +176,11 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     plant_path = controller_path = None
     our_plant, our_controller = foreign.ours(scenario, "plant"), \
         foreign.ours(scenario, "controller")
+    log.debug(f"{scenario.name}: {setup.n_steps} steps of {setup.step:g} s from t0 = "
+              f"{setup.t0:.6g} s, engine {engine}, ordering {scenario.ordering}")
     if engine == "fmu":
         plant_path, controller_path = _loop_fmus(setup, fmus, build)
+        log.debug(f"FMUs: plant {plant_path}, controller {controller_path}")
     elif scenario.fmus:
         raise ValueError("the in-process engine runs our models only: a scenario with "
                          "[fmus] runs through the FMUs (engine='fmu')")
@@ -255,6 +271,8 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
         summary["feedforward_design"] = design_figures(schedule.summary)
     summary.update(wall_time_loop_s=loop_wall, wall_time_steps_s=steps_wall,
                    wall_time_spin_up_s=spin.wall_s, wall_time_s=time.perf_counter() - wall)
+    log.debug(f"{scenario.name}: spin-up {spin.wall_s:.2f} s, loop {loop_wall:.2f} s (steps "
+              f"{steps_wall:.2f} s), in all {summary['wall_time_s']:.2f} s")
     run = dispatch.run
     return Result(Table(run.recorded_columns, run.recorded_units, recorder.rows()), summary,
                   scenario, spin.baseline, events_map)
@@ -347,9 +365,11 @@ def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
         from .cache import spin_up_key
         key = spin_up_key(setup, engine, plant_path)
         hit = cache.get(key, setup.n_steps)
+        log.debug(f"spin-up cache {'hit' if hit else 'miss'}: {cache.folder / key}.spinup")
         if hit is not None:
             return hit
     spin = spin_up_fmu(plant_path, setup) if engine == "fmu" else spin_up_pure(setup)
+    log.debug(f"spin-up ({engine}) to t0 = {setup.t0:.6g} s in {spin.wall_s:.2f} s")
     if cache is not None:
         cache.put(key, spin)
     return spin

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .dates import COLUMN as DATE_COLUMN
+from .dates import UNIT as DATE_UNIT
 from .files import atomic_write
 
 
@@ -52,10 +54,16 @@ class Table:
     def header(self) -> str:
         return csv_header(self.names, self.units)
 
-    def to_csv(self, path: Path, digits: int | None = None) -> Path:
+    def to_csv(self, path: Path, digits: int | None = None, dates=None) -> Path:
         """The table as CSV: every number exact (``repr``), or to ``digits`` significant
-        digits (results.csv: :data:`RESULT_DIGITS`)."""
-        return atomic_write(path, self.header() + format_rows(self.rows, digits))
+        digits (results.csv: :data:`RESULT_DIGITS`). ``dates``: a function of the time
+        column (:func:`cosim.dates.row_dates`) whose text goes after it, as a date column."""
+        if dates is None:
+            return atomic_write(path, self.header() + format_rows(self.rows, digits))
+        header = csv_header([self.names[0], DATE_COLUMN, *self.names[1:]],
+                            [self.units[0], DATE_UNIT, *self.units[1:]])
+        return atomic_write(path, header + format_rows(self.rows, digits,
+                                                       dates(self.rows[:, 0])))
 
     @classmethod
     def from_csv(cls, path: Path) -> "Table":
@@ -64,7 +72,12 @@ class Table:
             with open(path, encoding="utf-8", newline="") as f:
                 reader = csv.reader(f)
                 names, units = next(reader), next(reader)
-                rows = np.loadtxt(f, delimiter=",", ndmin=2)
+                # results.csv's date column is text, and the time column says the same
+                numbers = [i for i, n in enumerate(names) if n != DATE_COLUMN]
+                rows = np.loadtxt(f, delimiter=",", ndmin=2,
+                                  usecols=numbers if len(numbers) < len(names) else None)
+                if len(units) == len(names):
+                    names, units = [names[i] for i in numbers], [units[i] for i in numbers]
         except (OSError, ValueError, StopIteration, UnicodeDecodeError) as exc:
             raise ValueError(f"{path}: not a results file ({exc or 'empty'})") from None
         if rows.size and rows.shape[1] != len(names) or len(units) != len(names):
@@ -79,16 +92,23 @@ class Table:
 RESULT_DIGITS = 12
 
 
-def format_rows(rows: np.ndarray, digits: int | None = None) -> str:
+def format_rows(rows: np.ndarray, digits: int | None = None, dates=None) -> str:
     """The CSV lines of ``rows``. ``digits=None``: each number as its ``repr``, the
     shortest text that reads back to the same double (baseline.csv, schedules: files a
-    run reads back). Else ``%.{digits}g``, one format operation for the whole block."""
+    run reads back). Else ``%.{digits}g``, one format operation for the whole block.
+    ``dates``: text put after each row's first number (results.csv's date column)."""
     if digits is None:
         return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
     if not rows.size:
         return ""
-    line = ",".join([f"%.{digits}g"] * rows.shape[1]) + "\n"
-    return (line * len(rows)) % tuple(rows.ravel().tolist())
+    number = f"%.{digits}g"
+    if dates is None:
+        line = ",".join([number] * rows.shape[1]) + "\n"
+        return (line * len(rows)) % tuple(rows.ravel().tolist())
+    values = np.empty((len(rows), rows.shape[1] + 1), dtype=object)
+    values[:, 0], values[:, 1], values[:, 2:] = rows[:, 0], dates, rows[:, 1:]
+    line = ",".join([number, "%s"] + [number] * (rows.shape[1] - 1)) + "\n"
+    return (line * len(rows)) % tuple(values.ravel().tolist())
 
 
 def rounded(rows: np.ndarray, digits: int = RESULT_DIGITS) -> np.ndarray:

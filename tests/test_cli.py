@@ -24,7 +24,13 @@ def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir
     assert "scenario-1: 60 steps of 86400 s (gauss-seidel)" in r.stdout
     lines = (out / "results.csv").read_text().splitlines()
     names, units = lines[0].split(","), lines[1].split(",")
-    assert names[:3] == ["time", "plant.y_u[1]", "plant.y_u[2]"] and units[:2] == ["s", "Pa"]
+    assert names[:3] == ["time", "date", "plant.y_u[1]"]
+    assert units[:3] == ["s", "ISO 8601", "Pa"]
+    # the date column: the scenario's start (1 December 1991) plus each row's time
+    import datetime as dt
+    for line in lines[2:]:
+        t, date = line.split(",")[:2]
+        assert date == (dt.date(1991, 12, 1) + dt.timedelta(seconds=float(t))).isoformat()
     assert "controller.Q[29]" in names and "controller.D[1]" in names
     assert units[names.index("controller.Q[1]")] == "m3/s"
     assert len(lines) == 2 + 61
@@ -55,7 +61,8 @@ def test_a_run_that_crosses_a_pressure_limit_says_so_in_one_warning_line(tmp_pat
     assert s["physical"] is False and s["u_lower_MPa"] == 34.0
     lines = (out / "results.csv").read_text().splitlines()
     names = lines[0].split(",")
-    rows = [[float(v) for v in line.split(",")] for line in lines[2:]]
+    names.remove("date")  # text; the time column is the first
+    rows = [[float(v) for i, v in enumerate(line.split(",")) if i != 1] for line in lines[2:]]
     u_min = [row[names.index("plant.u_min")] for row in rows]
     below = [row[names.index("plant.area_below")] for row in rows]
     # results.csv holds 12 significant digits of the values the summary saw
