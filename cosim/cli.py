@@ -852,12 +852,13 @@ def parser() -> argparse.ArgumentParser:
     sh.set_defaults(func=cmd_show)
 
     inf = sub.add_parser("info", help="list an FMU's variables (any FMI 2.0 FMU) and, for "
-                                      "ours, its identity and stepping path")
+                                      "ours, its identity, stepping path and interpreter")
     inf.add_argument("fmu", help="an .fmu file, or plant / controller: ours (built if stale)")
     inf.add_argument("patterns", nargs="*", metavar="PATTERN",
                      help="only the variables matching these glob patterns, e.g. 'K1*' y_u*")
     inf.add_argument("--no-probe", action="store_true",
-                     help="do not step the FMU once to read its stepping path")
+                     help="do not step the FMU once to read its stepping path, nor probe "
+                          "the interpreters its C layer would try outside a Python host")
     _fmu_options(inf)
     inf.set_defaults(func=cmd_info)
 

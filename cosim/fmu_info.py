@@ -6,14 +6,20 @@ description), optionally only those matching glob patterns. One of our FMUs also
 carries its identity (the digest of the sources it was built from, with its C layer),
 the stepping path its binary offers (:func:`fmi_facade.build.stepping_path`) and, from
 a one-step probe through fmpy in this interpreter, the one it took: the account its
-layer logs at fmi2Terminate (whether each fmi2DoStep ran in C or in Python).
+layer logs at fmi2Terminate (whether each fmi2DoStep ran in C or in Python); and the
+interpreter it runs on: in a Python host the running one, elsewhere the first that
+qualifies of the candidates its C layer's own search lists with this PATH
+(:func:`layer_search`), each with its verdict.
 """
 from __future__ import annotations
 
 import fnmatch
+import os
 import re
+import sys
 import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "min", "max",
            "description")
@@ -60,6 +66,88 @@ def stepping_path(path: Path, description) -> str | None:
     return None
 
 
+class Search(NamedTuple):
+    """The C layer's search for a Python outside a Python host, as it runs with this
+    process's PATH: (label, path, verdict) per candidate in the order it tries them
+    (label ``build``, ``python`` or ``PATH``), and the index of the one it would start
+    (None if none qualifies: fmi2Instantiate would fail)."""
+    candidates: list[tuple[str, str, str]]
+    picked: int | None
+
+
+#: the layer's text for 16 candidates of at most 2 * PATH_MAX + 32 bytes each, and more
+_SEARCH_TEXT = 1 << 18
+
+
+def layer_search(path: str | Path, identifier: str) -> Search | str:
+    """The interpreter search of the FMU's C layer for this platform (the header of
+    fmi_facade/native/cosim_fmi2.c, point 3), from the layer itself: the FMU extracted to
+    a temporary folder, its binary loaded with ctypes (RTLD_LOCAL; it links no libpython,
+    so loading it starts no Python) and its ``cosim_python_search`` called with the
+    extracted resources. Each candidate is probed in a child process, as fmi2Instantiate
+    does, after the picked one too; one another user could replace is not run. PATH is
+    this process's (``os.environ``: CPython passes its changes to the C library). A
+    sentence instead when the FMU has no such layer or its layer predates the function."""
+    import ctypes
+    import tempfile
+
+    import fmpy
+    layer = f"binaries/{fmpy.platform}/{identifier}.so"
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+        if layer not in names or f"binaries/{fmpy.platform}/{identifier}_pythonfmu.so" \
+                not in names:
+            return f"none (this FMU has no C layer for {fmpy.platform}: it loads in a Python " \
+                   f"host only)"
+        with tempfile.TemporaryDirectory(prefix="cosim_info_") as tmp:
+            z.extractall(tmp, [n for n in names if n == layer or n.startswith("resources/")])
+            try:
+                lib = ctypes.CDLL(str(Path(tmp) / layer), mode=os.RTLD_LOCAL)
+            except OSError as exc:
+                return f"not listed (its C layer does not load here: {exc})"
+            try:
+                search = lib.cosim_python_search
+            except AttributeError:
+                return "not listed (its C layer predates cosim_python_search; rebuild the " \
+                       "FMU to see its search)"
+            search.restype = ctypes.c_int
+            search.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_size_t]
+            text = ctypes.create_string_buffer(_SEARCH_TEXT)
+            picked = search(os.fsencode(Path(tmp) / "resources"), text, len(text))
+    if picked == -2:
+        return "not listed (its C layer ran out of memory)"
+    # label, path, verdict[, picked]: a path with a tab or a newline shifts the columns
+    rows = [tuple((line.split("\t") + ["", ""])[:3])
+            for line in os.fsdecode(text.value).split("\n") if line]
+    return Search(rows, picked if picked >= 0 else None)
+
+
+def interpreter_lines(path: Path, identifier: str, search: bool = True) -> list[str]:
+    """The ``interpreter`` section of :func:`info`."""
+    here = f"{sys.executable} {sys.version_info[0]}.{sys.version_info[1]}"
+    lines = [f"  interpreter    in a Python host (fmpy, cosim run): the running one, {here}"]
+    pad = " " * 17
+    if not search:
+        return lines + [f"{pad}elsewhere: not searched (--no-probe; the search runs each "
+                        f"candidate in a child process)"]
+    found = layer_search(path, identifier)
+    if isinstance(found, str):
+        return lines + [f"{pad}elsewhere: {found}"]
+    where = "this PATH" if "PATH" in os.environ else "no PATH: the C library's default"
+    lines.append(f"{pad}elsewhere, the first that qualifies of ({where}):")
+    if not found.candidates:
+        return lines + [f"{pad}  none: resources/python.txt names none and no python3 is "
+                        f"on PATH; fmi2Instantiate would fail"]
+    width = max(len(p) for _, p, _ in found.candidates)
+    for i, (label, exe, verdict) in enumerate(found.candidates):
+        mark = "  <- picked" if i == found.picked else ""
+        lines.append(f"{pad}  {label:<7} {exe:<{width}}  {verdict}{mark}")
+    if found.picked is None:
+        lines.append(f"{pad}  none qualifies: fmi2Instantiate would fail (cosim retarget "
+                     f"FMU --python /path/to/python3 names one)")
+    return lines
+
+
 def info(path: str | Path, patterns=(), probe: bool = True) -> str:
     import fmpy
     path = Path(path)
@@ -90,6 +178,7 @@ def info(path: str | Path, patterns=(), probe: bool = True) -> str:
         lines.append(f"  stepping path  {built_path(path)}")
         if probe and md.coSimulation and md.fmiVersion == "2.0":
             lines.append(f"  probe          {stepping_path(path, md) or 'not logged'}")
+        lines += interpreter_lines(path, identifier, probe)
     rows = variable_rows(md, patterns)
     counts = {}
     for v in md.modelVariables:

@@ -38,6 +38,7 @@
  *      host exit, and another FMU may still use it. If none works, fmi2Instantiate
  *      returns NULL after one log line that says what each candidate lacks and how to
  *      fix it.
+ *      cosim_python_search() runs the same search for `cosim info`, and starts nothing.
  *   4. fmi2GetReal and fmi2SetReal of the stepping loop without Python: the slave shares
  *      its array of values with this layer, which copies Reals in and out of it in the
  *      step phase (see served()).
@@ -546,6 +547,109 @@ static int start_python(Layer *L, const char *python, const char *lib)
     return 0;
 }
 
+/* ----- the search outside a Python host (point 3 of the header) ------------------------ */
+#define MAX_CANDIDATES 16
+struct search {
+    int n;                                 /* candidates listed, at most MAX_CANDIDATES */
+    int chosen;                            /* the first that qualifies, or -1 */
+    const char *labels[MAX_CANDIDATES];    /* "build", "python" or "PATH" */
+    int verdicts[MAX_CANDIDATES];          /* probe()'s answer: 1, 0 or -1 (not run) */
+    char candidates[MAX_CANDIDATES][PATH_MAX], whys[MAX_CANDIDATES][PATH_MAX + 64];
+    char libs[MAX_CANDIDATES][PATH_MAX];   /* the libpython of each that qualifies */
+    char text[6 * MESSAGE_SIZE];           /* for ensure_python's messages */
+};
+
+/* The candidates of point 3 in their order (build =, python =, then python3 and
+ * python3.MINOR in each PATH folder), each probed (probe(): nothing is loaded here) up to
+ * the first that qualifies, S->chosen (-1 if none); with `every`, the later ones too,
+ * whose verdicts do not change the choice. Without it, the verdicts after the chosen one
+ * are left unset. The one listing for ensure_python and cosim_python_search. */
+static void search_python(const char *resources, struct search *S, int every)
+{
+    int n = 0;
+    config_value(resources, "build", S->candidates[n], PATH_MAX);
+    S->labels[n] = "build";
+    if (S->candidates[n][0]) n++;
+    config_value(resources, "python", S->candidates[n], PATH_MAX);
+    S->labels[n] = "python";
+    if (S->candidates[n][0]) n++;
+    const char *path = getenv("PATH");
+    char default_path[1024] = "/usr/bin:/bin";
+    if (!path) {
+        confstr(_CS_PATH, default_path, sizeof default_path);
+        path = default_path;
+    }
+    char *dirs = strdup(path), *save = NULL;
+    const char *names[] = {"python3", "python" PY_TEXT};
+    for (int k = 0; k < 2 && dirs; k++) {
+        strcpy(dirs, path);
+        for (char *d = strtok_r(dirs, ":", &save); d && n < MAX_CANDIDATES;
+             d = strtok_r(NULL, ":", &save)) {
+            snprintf(S->candidates[n], PATH_MAX, "%s/%s", *d ? d : ".", names[k]);
+            if (access(S->candidates[n], X_OK) != 0)
+                continue;
+            S->labels[n] = "PATH";
+            n++;
+        }
+    }
+    free(dirs);
+    S->n = n;
+    S->chosen = -1;
+    for (int i = 0; i < n && (every || S->chosen < 0); i++) {
+        S->verdicts[i] = probe(S->candidates[i], resources, S->libs[i], sizeof S->libs[i],
+                               S->whys[i], sizeof S->whys[i]);
+        if (S->verdicts[i] > 0 && S->chosen < 0)
+            S->chosen = i;
+    }
+}
+
+/* Not an FMI function: the search of point 3 for `cosim info` (cosim/fmu_info.py), which
+ * loads this binary with ctypes and calls this with the FMU's extracted resources folder.
+ * It runs what fmi2Instantiate runs outside a Python host (search_python) and starts no
+ * Python in this process: each candidate is probed in a child process, as there, and one
+ * that another user could replace is not run. `text` gets one line per candidate,
+ * "label\tpath\tverdict", the verdict being "ok (libpython LIB)" or probe()'s reason
+ * without the path; the one fmi2Instantiate would start ends in "\tpicked". Returns its
+ * index, -1 if none qualifies (fmi2Instantiate would fail) or none is listed, -2 without
+ * memory. A line takes at most 2 * PATH_MAX + 32 bytes; a smaller `text` is cut short.
+ *
+ * Every candidate is probed, those after the picked one too, where fmi2Instantiate stops
+ * at the first that qualifies: they are what the FMU falls back on when that one goes
+ * (a build environment moved away, a retarget), which is why one asks; a probe is one
+ * child process (about half a second with the packages), and one is only run if the
+ * layer itself would run it. */
+EXPORT int cosim_python_search(const char *resources, char *text, size_t size)
+{
+    if (!text || size == 0)
+        return -2;
+    text[0] = 0;
+    struct search *S = resources ? calloc(1, sizeof *S) : NULL;
+    if (!S)
+        return -2;
+    search_python(resources, S, 1);
+    size_t used = 0;
+    for (int i = 0; i < S->n && used + 1 < size; i++) {
+        const char *path = S->candidates[i], *why = S->whys[i];
+        size_t k = strlen(path);
+        if (strncmp(why, path, k) == 0) { /* probe()'s reasons start with the path */
+            why += k;
+            why += *why == ':';
+            while (*why == ' ')
+                why++;
+        }
+        int w = S->verdicts[i] > 0
+            ? snprintf(text + used, size - used, "%s\t%s\tok (libpython %s)%s\n", S->labels[i],
+                       path, S->libs[i], i == S->chosen ? "\tpicked" : "")
+            : snprintf(text + used, size - used, "%s\t%s\t%s\n", S->labels[i], path, why);
+        if (w < 0)
+            break;
+        used += (size_t)w;
+    }
+    int chosen = S->chosen;
+    free(S);
+    return chosen;
+}
+
 /* Make sure an interpreter with the packages runs; log one line and return -1 if not. */
 static int ensure_python(Layer *L, const char *resources)
 {
@@ -562,51 +666,17 @@ static int ensure_python(Layer *L, const char *resources)
         snprintf(chosen_python, sizeof chosen_python, "the running Python %s",
                  p_Py_GetVersion());
     } else {
-        struct search {
-            char candidates[16][PATH_MAX], whys[16][PATH_MAX + 64], lib[PATH_MAX];
-            char text[6 * MESSAGE_SIZE];
-        } *S = calloc(1, sizeof *S);
+        struct search *S = calloc(1, sizeof *S);
         if (!S) {
             say(L, fmi2Error, "%s: out of memory", COSIM_IDENTIFIER);
             return -1;
         }
+        search_python(resources, S, 0);
         char (*candidates)[PATH_MAX] = S->candidates, (*whys)[PATH_MAX + 64] = S->whys;
-        char *lib = S->lib, *text = S->text;
-        const size_t lib_size = sizeof S->lib, text_size = sizeof S->text;
-        const char *labels[16];
-        int n = 0;
-        config_value(resources, "build", candidates[n], PATH_MAX);
-        labels[n] = "build";
-        if (candidates[n][0]) n++;
-        config_value(resources, "python", candidates[n], PATH_MAX);
-        labels[n] = "python";
-        if (candidates[n][0]) n++;
-        const char *path = getenv("PATH");
-        char default_path[1024] = "/usr/bin:/bin";
-        if (!path) {
-            confstr(_CS_PATH, default_path, sizeof default_path);
-            path = default_path;
-        }
-        char *dirs = strdup(path), *save = NULL;
-        const char *names[] = {"python3", "python" PY_TEXT};
-        for (int k = 0; k < 2; k++) {
-            strcpy(dirs, path);
-            for (char *d = strtok_r(dirs, ":", &save); d && n < 16; d = strtok_r(NULL, ":", &save)) {
-                snprintf(candidates[n], PATH_MAX, "%s/%s", *d ? d : ".", names[k]);
-                if (access(candidates[n], X_OK) != 0)
-                    continue;
-                labels[n] = "PATH";
-                n++;
-            }
-        }
-        free(dirs);
-        int chosen = -1, refused[16] = {0};
-        for (int i = 0; i < n && chosen < 0; i++) {
-            int got = probe(candidates[i], resources, lib, lib_size, whys[i], sizeof whys[i]);
-            if (got > 0)
-                chosen = i;
-            refused[i] = got < 0;
-        }
+        char *text = S->text;
+        const size_t text_size = sizeof S->text;
+        const char **labels = S->labels;
+        const int n = S->n, chosen = S->chosen;
         if (chosen < 0) {
             int used = snprintf(text, text_size, "%s: no Python " PY_TEXT " that imports "
                                 COSIM_MODULES " was found (", COSIM_IDENTIFIER);
@@ -630,7 +700,7 @@ static int ensure_python(Layer *L, const char *resources)
          * one works: a user may not know that their FMU names such a path */
         int used = 0;
         for (int i = 0; i < chosen && used < (int)text_size - 1; i++)
-            if (refused[i])
+            if (S->verdicts[i] < 0)
                 used += snprintf(text + used, text_size - used, "%s%s: %s",
                                  used ? "; " : "", labels[i], whys[i]);
         if (used) {
@@ -644,7 +714,7 @@ static int ensure_python(Layer *L, const char *resources)
                 free(line);
             }
         }
-        int started = start_python(L, candidates[chosen], lib);
+        int started = start_python(L, candidates[chosen], S->libs[chosen]);
         snprintf(chosen_python, sizeof chosen_python, "%s", candidates[chosen]);
         free(S);
         if (started != 0)
