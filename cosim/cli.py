@@ -324,12 +324,25 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_ssp(args) -> int:
-    from .ssp import write_ssp
+    from .ssp import start_values, write_ssp
+    if not args.out and not args.ssv:
+        raise ValueError("cosim ssp: give --out FILE.ssp, --ssv FILE.ssv or both")
+    if args.ssv and Path(args.ssv).suffix != ".ssv":
+        raise ValueError(f"--ssv {args.ssv}: expected a file name ending in .ssv")
     scenario = load(args)
     if scenario.kind != "closed-loop":
         raise ValueError(f"{scenario.name}: only closed-loop scenarios make an SSP")
     _checked(scenario)
     _fmus_ready(args, None, scenario.geometry)  # the plant and controller for it
+    if args.ssv:  # first: it takes a moment, the SSP a spin-up
+        from .start_values import write_ssv
+        values = start_values(scenario, args.fmus, build=False)
+        write_ssv(args.ssv, values, name=scenario.name)
+        print(f"{args.ssv}: {scenario.name}, the start values of "
+              f"{sum(map(len, values.values()))} parameters (cosim run --start-values "
+              f"{args.ssv})")
+    if not args.out:
+        return 0
     _fmus_ready(args, ("ScenarioSignals",))  # which knows no geometry
     exp = write_ssp(scenario, Path(args.out), args.fmus, build=False)
     print(f"{args.out}: {scenario.name}, {exp['steps']} steps of {exp['step']:g} s")
@@ -797,7 +810,10 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("ssp", help="write the closed loop of a scenario as an SSP 1.0 "
                                     "package (plant, controller, signals FMUs)")
     _scenario_options(sp)
-    sp.add_argument("--out", required=True, help="the .ssp file to write")
+    sp.add_argument("--out", help="the .ssp file to write")
+    sp.add_argument("--ssv", help="also (or only) write every FMU parameter as the scenario "
+                                  "runs it to this SSP parameter-values file, which "
+                                  "--start-values reads back")
     _fmu_options(sp)
     sp.set_defaults(func=cmd_ssp)
 

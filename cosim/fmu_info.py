@@ -5,7 +5,7 @@ and one row per variable (name, causality, variability, type, unit, start, min, 
 description), optionally only those matching glob patterns. One of our FMUs also
 carries its identity (the digest of the sources it was built from, with its C layer),
 the stepping path its binary offers (:func:`fmi_facade.build.stepping_path`) and, from
-a one-step probe through fmpy in this interpreter, the one it took: the account its
+a two-step probe through fmpy in this interpreter, the one it took: the account its
 layer logs at fmi2Terminate (whether each fmi2DoStep ran in C or in Python); and the
 interpreter it runs on: in a Python host the running one, elsewhere the first that
 qualifies of the candidates its C layer's own search lists with this PATH
@@ -55,13 +55,16 @@ def stepping_path(path: Path, description) -> str | None:
         f.setup(start)
         f.enter_initialization()
         f.exit_initialization()
+        # two steps: the plant's first step of a size is Python's (it factorises the
+        # system for that size, plant_fmu/kernel.py), so one step would say nothing
         f.step(start, step)
+        f.step(start + step, step)
     finally:
         f.close()
     for message in f.messages:
         found = re.search(r"stepping path (.+?): (\d+) of (\d+) steps ran in C", message)
         if found:
-            return f"{found.group(1)} (a probe of one step: {found.group(2)} of " \
+            return f"{found.group(1)} (a probe of two steps: {found.group(2)} of " \
                    f"{found.group(3)} in C)"
     return None
 

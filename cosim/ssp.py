@@ -81,6 +81,23 @@ def _parameters(component, values: dict, variables):
                    {"value": str(int(value)) if kind == "Integer" else repr(float(value))})
 
 
+def start_values(scenario: Scenario, fmu_dir: Path, build: bool = True) -> dict[str, dict]:
+    """Every parameter of the plant and the controller as the scenario runs them: each
+    FMU's declared start, replaced by the scenario's values (its demand's W and n_demand,
+    its [plant] and [controller] tables and overrides). Written as an SSV
+    (``cosim ssp --ssv``), it is a file ``--start-values`` reads back: the same run."""
+    setup = closed_loop.prepare(scenario)
+    fmus = locate_fmus(fmu_dir, build, CLOSED_LOOP, geometry=scenario.geometry)
+    values = {}
+    for section, fmu, given in zip(("plant", "controller"), fmus,
+                                   (setup.plant_overrides, setup.controller_overrides)):
+        values[section] = {
+            v.name: given.get(v.name, int(v.start) if v.type == "Integer" else float(v.start))
+            for v in fmpy.read_model_description(str(fmu)).modelVariables
+            if v.causality == "parameter" and v.type in ("Real", "Integer")}
+    return values
+
+
 def write_ssp(scenario: Scenario, out: Path, fmu_dir: Path, build: bool = True) -> dict:
     """Write the SSP; returns the experiment (start, stop, step) for running it."""
     setup = closed_loop.prepare(scenario)

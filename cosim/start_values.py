@@ -93,7 +93,7 @@ def _ssv(raw: bytes, path: Path) -> dict[str, dict]:
 def write_ssv(path: str | Path, values: dict[str, dict], name: str = "start-values") -> Path:
     """``values`` (as :func:`read_start_values` returns them) as an SSV file; an array
     value is written element by element."""
-    from xml.etree.ElementTree import Element, SubElement, tostring
+    from xml.etree.ElementTree import Element, SubElement, indent, tostring
     root = Element("ssv:ParameterSet", {"xmlns:ssv": SSV, "version": "1.0", "name": name})
     params = SubElement(root, "ssv:Parameters")
     for section in SECTIONS:
@@ -105,6 +105,7 @@ def write_ssv(path: str | Path, values: dict[str, dict], name: str = "start-valu
                 p = SubElement(params, "ssv:Parameter", {"name": f"{section}.{element}"})
                 kind = "Integer" if isinstance(v, int) and not isinstance(v, bool) else "Real"
                 SubElement(p, f"ssv:{kind}", {"value": repr(v) if kind == "Real" else str(v)})
+    indent(root)  # a file users edit
     path = Path(path)
     path.write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root) + b"\n")
     return path

@@ -34,7 +34,7 @@ def test_info_lists_the_matching_variables_as_declared(controller_fmu_path):
                                 str(v.min), str(v.max)]
     assert f"identity       {fmu_identity(path, 'SuperTwistingController')}" in done.stdout
     assert "stepping path  C kernels" in done.stdout
-    assert "probe          C kernel (a probe of one step: 1 of 1 in C)" in done.stdout
+    assert "probe          C kernel (a probe of two steps: 2 of 2 in C)" in done.stdout
     assert f"{len(declared)} (" in done.stdout and f"{len(names)} match K1* l" in done.stdout
     # built here, by this interpreter: python.txt's build line names it, and it qualifies
     lines = done.stdout.splitlines()

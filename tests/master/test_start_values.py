@@ -104,3 +104,27 @@ def test_the_user_guides_commands_run_and_agree(tmp_path, fmu_dir):
     assert csv["array"] == csv["each"] and csv["file"] == csv["each"]
     s = json.loads((tmp_path / "file" / "summary.json").read_text())
     assert s["overrides"] == {f"controller.K1[{i + 1}]": k for i, k in enumerate(K1)}
+
+
+def test_cosim_ssp_writes_start_values_that_run_back_as_the_same_run(tmp_path, fmu_dir):
+    """As the user guide shows it: the SSV of a scenario with an override holds every
+    parameter of both FMUs, and a run from it equals the run with the override."""
+    from fmpy import read_model_description
+
+    def cli(*args):
+        done = subprocess.run([sys.executable, "-m", "cosim.cli", *args, "--fmus",
+                               str(fmu_dir)], capture_output=True, text=True, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        return done
+    cli("ssp", "--set", "controller.l=-0.5", "--ssv", "start.ssv")
+    values = read_start_values(tmp_path / "start.ssv")
+    assert values["controller"]["l"] == -0.5
+    for section, model in (("plant", "ReservoirPlant"), ("controller", "SuperTwistingController")):
+        md = read_model_description(str(next(fmu_dir.glob(f"**/{model}.fmu"))))
+        assert set(values[section]) == {v.name for v in md.modelVariables
+                                        if v.causality == "parameter"}
+    for name, extra in (("file", ["--start-values", "start.ssv"]),
+                        ("set", ["--set", "controller.l=-0.5"]), ("default", [])):
+        cli("run", "--stop", "10d", "--no-plots", "--quiet", "--out", name, *extra)
+    csv = {n: (tmp_path / n / "results.csv").read_bytes() for n in ("file", "set", "default")}
+    assert csv["file"] == csv["set"] != csv["default"]
