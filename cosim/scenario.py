@@ -526,12 +526,15 @@ class _Reader:
 
     def fmus(self) -> dict:
         """``[fmus]``: ``plant`` and ``controller``, each the path of an FMU (relative to
-        the scenario's folder) to run in place of ours."""
+        the scenario's folder) to run in place of ours, or ``"builtin"``, ours (built
+        for the scenario's geometry), as without the key."""
         table, out = self.table("fmus", ("plant", "controller")), {}
         for key, value in table.items():
             if not isinstance(value, str):
-                raise self.error(f"fmus.{key}", f"expected the path of an .fmu file, got "
-                                                f"{value!r}")
+                raise self.error(f"fmus.{key}", f"expected the path of an .fmu file or "
+                                                f"\"builtin\", got {value!r}")
+            if value == "builtin":
+                continue
             path = (self.path.parent / value).resolve()
             if not path.is_file():
                 raise self.error(f"fmus.{key}", f"no such file {value!r} (looked for {path})")

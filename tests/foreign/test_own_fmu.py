@@ -166,3 +166,11 @@ def test_the_user_guides_worked_example_runs(own, fmu_dir):
                    "--out", folder / "example", cwd=folder)
     assert done.returncode == 0, done.stderr
     assert "not ours: the controller PiController.fmu" in done.stdout
+
+
+def test_builtin_names_ours_as_without_the_key(tmp_path):
+    path = scenario_file(tmp_path, "ours", 'plant = "builtin"\ncontroller = "builtin"')
+    assert load_scenario(path).fmus == {}
+    with pytest.raises(ScenarioError, match=r'fmus.plant: expected the path of an .fmu file '
+                                            r'or "builtin", got 3'):
+        load_scenario(scenario_file(tmp_path, "bad", "plant = 3"))
