@@ -27,7 +27,7 @@ REGION_FILL = ["#fbb4ae", "#b3cde3", "#ccebc5", "#decbe4", "#fed9a6", "#ffffcc",
                "#fddaec", "#f2f2f2"]
 
 
-def plot_map(events_map: EventMap, path: Path, title: str) -> Path:
+def plot_map(events_map: EventMap, path: Path, title: str, summary: dict | None = None) -> Path:
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
     from matplotlib.tri import Triangulation
@@ -85,4 +85,4 @@ def plot_map(events_map: EventMap, path: Path, title: str) -> Path:
     axes[0].set_ylabel("y [km]")
     fig.suptitle(f"{title}: where the events fall. Both density panels are model "
                  f"results: this repository holds no event catalogue", fontsize=10)
-    return _save(fig, Path(path), layout=False)
+    return _save(fig, Path(path), layout=False, summary=summary)

@@ -106,8 +106,8 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     # loop has no controller, a controller not ours may give no sigma, a plant not ours
     # may count no events
     figures = [(y_u + ["plant.y_R[1]"] + (r_u if "controller.r_R[1]" in t else []),
-                lambda: _outputs(out_dir, data, year, name, regions)),
-               (wells, lambda: _wells(out_dir, data, year, name, regions)),
+                lambda: _outputs(out_dir, data, year, name, regions, s)),
+               (wells, lambda: _wells(out_dir, data, year, name, regions, s)),
                (y_u + r_u + [f"controller.sigma[{m_u + 1}]"],
                 lambda: _error_norm(out_dir, data, year, s)),
                (["plant.events"], lambda: _events(out_dir, data, year, base, base_year, s))]
@@ -165,9 +165,25 @@ class _View:
 MARGINS_IN = dict(left=0.85, right=0.2, bottom=0.55, top=0.35)
 
 
-def _save(fig, path: Path, layout: bool = True) -> Path:
+def stamp_unphysical(fig, summary: dict | None) -> None:
+    """A run that crossed a pressure limit is not a result: its figures say so across
+    the panels, with how far it went (:func:`cosim.metrics.limits_warning`)."""
+    from .metrics import limits_warning
+    warning = limits_warning(summary) if summary else None
+    if warning is None:
+        return
+    fig.text(0.5, 0.55, "NOT PHYSICAL", ha="center", va="center", rotation=20, fontsize=60,
+             color="red", alpha=0.2, zorder=10)
+    name = summary.get("scenario")
+    fig.text(0.5, 0.40, (f"{name}: " if name else "") + warning.split("; ")[0], ha="center", va="center", fontsize=9,
+             color="red", zorder=10, bbox=dict(facecolor="white", edgecolor="red", alpha=0.8))
+
+
+def _save(fig, path: Path, layout: bool = True, summary: dict | None = None) -> Path:
     """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file.
-    ``layout``: the fixed margins of a column of panels (False: the caller's)."""
+    ``layout``: the fixed margins of a column of panels (False: the caller's).
+    ``summary``: the run's, whose crossing of a pressure limit is stamped on the figure."""
+    stamp_unphysical(fig, summary)
     w, h = fig.get_size_inches()
     m = MARGINS_IN
     # the panels share the year axis: between them only the upper panel's legend, none
@@ -183,7 +199,7 @@ def _save(fig, path: Path, layout: bool = True) -> Path:
     return path
 
 
-def _outputs(out_dir, data, year, name, regions=None) -> Path:
+def _outputs(out_dir, data, year, name, regions=None, summary=None) -> Path:
     plt = _pyplot()
     regions = regions or output_regions()
     fig, (ax_u, ax_r) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
@@ -219,7 +235,7 @@ def _outputs(out_dir, data, year, name, regions=None) -> Path:
     ax_r.set_ylabel("seismicity rate [events/yr]")
     ax_r.set_xlabel("year")
     ax_r.legend()
-    return _save(fig, out_dir / "outputs.png")
+    return _save(fig, out_dir / "outputs.png", summary=summary)
 
 
 def _headroom(ax, share: float) -> None:
@@ -229,7 +245,7 @@ def _headroom(ax, share: float) -> None:
     ax.set_ylim(low, high + share * (high - low))
 
 
-def _wells(out_dir, data, year, name, regions=None) -> Path:
+def _wells(out_dir, data, year, name, regions=None, summary=None) -> Path:
     plt = _pyplot()
     regions = regions or output_regions()
     # a well in no output region (a free well, zero column of B0) is drawn grey
@@ -269,7 +285,7 @@ def _wells(out_dir, data, year, name, regions=None) -> Path:
     ax_d.set_xlabel("year")
     ax_d.ticklabel_format(axis="y", useOffset=False)
     ax_d.legend()
-    return _save(fig, out_dir / "wells.png")
+    return _save(fig, out_dir / "wells.png", summary=summary)
 
 
 def _error_norm(out_dir, data, year, summary) -> Path:
@@ -291,7 +307,7 @@ def _error_norm(out_dir, data, year, summary) -> Path:
     ax.set_xlabel("year")
     ax.set_title(f"{summary['scenario']}: error norm, H = {summary['step_s'] / 3600:g} h, "
                  f"{summary['ordering']}")
-    return _save(fig, out_dir / "error_norm.png")
+    return _save(fig, out_dir / "error_norm.png", summary=summary)
 
 
 def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
@@ -334,7 +350,7 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
     ax_log.set_ylabel("cumulative events (log)")
     ax_log.set_xlabel("year")
     ax_log.legend(fontsize=7, ncol=4, loc="upper center")
-    return _save(fig, out_dir / "events.png")
+    return _save(fig, out_dir / "events.png", summary=summary)
 
 
 def observed_total(ax) -> None:
@@ -394,4 +410,4 @@ def _history(out_dir, data, year, name, summary) -> Path:
     ax_n.set_ylabel("cumulative events")
     ax_n.set_xlabel("year")
     ax_n.set_xlim(year[0], year[-1] + 0.015 * (year[-1] - year[0]))  # the marker at the end
-    return _save(fig, out_dir / "history.png")
+    return _save(fig, out_dir / "history.png", summary=summary)

@@ -28,7 +28,7 @@ import numpy as np
 from reservoir.units import MPA, SECONDS_PER_YEAR
 
 from .files import replacing
-from .plots import _pyplot, observed_total
+from .plots import _pyplot, observed_total, stamp_unphysical
 
 LITERAL = ("scenario-1", "scenario-2")
 FEASIBLE = ("scenario-1-feasible", "scenario-2-feasible")
@@ -222,7 +222,8 @@ def _enorm_figure(path: Path, results, label: str) -> None:
     b.set(xlabel="year", ylabel="cumulative events")
     b.set_ylim(bottom=0)  # linear: a symlog axis bent every curve where it crossed 10
     b.legend(fontsize=8)
-    _save(fig, path)
+    _save(fig, path, summary=next((r.summary for r in results
+                                   if not r.summary.get("physical", True)), None))
 
 
 def _convergence(out: Path, levels) -> dict:
@@ -247,10 +248,11 @@ def _convergence(out: Path, levels) -> dict:
             "sigma_ratio": [r["sigma"] / fine["sigma"] for r in rows]}
 
 
-def _save(fig, path: Path) -> None:
+def _save(fig, path: Path, summary: dict | None = None) -> None:
     """As the run's figures: drawn to a partial file and renamed, so an interrupted
-    report leaves no half figure."""
+    report leaves no half figure; a run beyond a pressure limit stamped so."""
     fig.tight_layout()
+    stamp_unphysical(fig, summary)
     try:
         with replacing(path, keep_suffix=True) as partial:
             fig.savefig(partial, dpi=110)

@@ -86,7 +86,8 @@ class Result:
             raise ValueError("this result has no event map (its plant keeps none, or it "
                              "was saved before plants kept one: run it again)")
         from .map_figure import plot_map
-        return plot_map(self.events_map, Path(path), self.summary.get("scenario", ""))
+        return plot_map(self.events_map, Path(path), self.summary.get("scenario", ""),
+                        self.summary)
 
     def save(self, out_dir: Path, results: bool = True) -> Path:
         """Write ``results.csv`` (to 12 significant digits; not if ``results`` is False,

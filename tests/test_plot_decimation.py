@@ -53,3 +53,20 @@ def test_the_abscissa_pairs_each_run_with_its_ends():
 def test_short_columns_are_drawn_as_they_are():
     y = chattering(MAX_POINTS)
     assert runs(len(y)) is None and minmax(y, None) is y
+
+
+def test_a_run_beyond_a_pressure_limit_is_stamped_not_physical_on_its_figures():
+    from cosim.plots import _pyplot, stamp_unphysical
+    crossed = {"scenario": "x", "physical": False, "u_min_MPa": -17.56, "u_lower_MPa": 0.0,
+               "u_min_time_yr": 28.1, "area_below_max_percent": 31.6,
+               "area_below_max_time_yr": 29.0, "area_below_max_km2": 200.0,
+               "u_max_MPa": 30.0, "u_upper_MPa": 35.0, "area_above_max_km2": 0.0}
+    plt = _pyplot()
+    for summary, stamped in ((crossed, True), ({**crossed, "physical": True}, False)):
+        fig = plt.figure()
+        stamp_unphysical(fig, summary)
+        texts = [t.get_text() for t in fig.texts]
+        plt.close(fig)
+        assert ("NOT PHYSICAL" in texts) is stamped
+        assert any(t.startswith("x: not physical: u fell to -17.56 MPa (below u_lower = 0 "
+                                "MPa) at 28.1 y") for t in texts) is stamped
