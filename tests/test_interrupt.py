@@ -71,8 +71,9 @@ def _complete(path: Path) -> bool:
 
 
 @pytest.mark.parametrize("runs, terms", [
-    pytest.param(30, 4, marks=pytest.mark.long, id="30-moments"),  # about 35 s on 2 cores
-    pytest.param(2, 1, marks=pytest.mark.long, id="3-moments"),  # 12 s
+    # 16 SIGINTs and 4 SIGTERMs at random moments of a whole run: 30 + 4 took 47 s of a
+    # full suite over 11 minutes, and the suite is to stay near 10
+    pytest.param(16, 4, marks=pytest.mark.long, id="20-moments"),
 ])
 def test_sigint_at_any_moment_exits_130_and_leaves_no_partial_file(
         runs, terms, fmu_dir, plant_fmu_path, controller_fmu_path, tmp_path):

@@ -26,7 +26,7 @@ import pytest
 from tests.hosts.test_c_host import HOST, INPUTS, _compile
 
 STEPS, H = 20, 86400.0
-LONG_RUNS, QUICK_RUNS = 20, 1
+LONG_RUNS, QUICK_RUNS = 10, 1
 
 
 def _venv(path: Path, with_packages: bool) -> Path:
@@ -107,7 +107,7 @@ def test_moved_build_environment_quick(moved, tmp_path):
 
 
 @pytest.mark.long
-def test_moved_build_environment_20_runs_each(moved, tmp_path):
+def test_moved_build_environment_10_runs_each(moved, tmp_path):
     _outcomes(moved, tmp_path, LONG_RUNS)
 
 

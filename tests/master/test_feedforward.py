@@ -127,11 +127,11 @@ def test_scenario_errors_name_the_field(tmp_path, text, message):
 @pytest.mark.parametrize("name", ["scenario-1-optimal", "scenario-2-optimal"])
 def test_the_optimal_scenarios_stay_within_the_pressure_limits_on_the_nominal_plant(
         name, fmu_dir):
-    """31 years. The design's budget is cut to 45 s (the built-ins take 5 min) for CI: a
+    """31 years. The design's budget is cut to 20 s (the built-ins take 5 min) for CI: a
     design stopped short may use some of its 2 MPa margin, but neither it nor the closed
     loop may leave the plant's 0..35 MPa."""
     s = load_scenario(name)
-    s = replace(s, feedforward=replace(s.feedforward, budget=45.0))
+    s = replace(s, feedforward=replace(s.feedforward, budget=20.0))
     design = schedule_of(s, say=lambda text: None)
     assert 0.0 <= design.summary["u_min_MPa"] and design.summary["u_max_MPa"] <= 35.0, \
         design.summary
