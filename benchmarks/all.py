@@ -134,9 +134,13 @@ def step_costs(fmus: Path, repeat: int) -> None:
     print(f"2. level 0, us a step (median of {repeat}): plant {plant * 1e6:.1f}; law "
           f"{free * 1e6:.1f}, with the rate limit active {limited * 1e6:.1f} (on {active:.0%} of "
           f"the steps)")
-    print(f"   closed loop in-process {loop['inprocess'] * 1e6:.1f}, through the FMUs "
-          f"{loop['fmu'] * 1e6:.1f}: FMU boundary {(loop['fmu'] - loop['inprocess']) * 1e6:.1f}"
-          f" a step, ratio {ratio:.2f} (median of the interleaved pairs)")
+    gap = (loop["fmu"] - loop["inprocess"]) * 1e6
+    # since the FMUs step in C (their kernels), the loop through them is the faster one
+    print(f"   closed loop in-process (numpy) {loop['inprocess'] * 1e6:.1f}, through the FMUs "
+          f"{loop['fmu'] * 1e6:.1f}: "
+          + (f"FMU boundary {gap:.1f} a step" if gap >= 0 else
+             f"the FMUs {-gap:.1f} a step faster (their steps run in C)")
+          + f", ratio {ratio:.2f} (median of the interleaved pairs)")
     floor = subprocess.run([sys.executable, str(HERE / "boundary_floor.py"), "--repeat",
                             str(repeat), "--fmus", str(fmus)], capture_output=True, text=True)
     print("   python benchmarks/boundary_floor.py: " +

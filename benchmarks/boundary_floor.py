@@ -134,8 +134,11 @@ def ours(args) -> None:
     plant.close()
     fmu, pure, exchange = (statistics.median(r[i] for r in runs) * 1e6 for i in range(3))
     print(f"our plant FMU at level 0, us a step: set Q + fmi2DoStep + get y {fmu:.1f}, the "
-          f"pure model {pure:.1f}: {fmu - pure:.1f} above it, of which the served set and get "
-          f"{exchange:.1f} and fmi2DoStep's path {fmu - pure - exchange:.1f}")
+          f"pure (numpy) model {pure:.1f}: "
+          + (f"{fmu - pure:.1f} above it, of which the served set and get {exchange:.1f} and "
+             f"fmi2DoStep's path {fmu - pure - exchange:.1f}" if fmu >= pure else
+             f"{pure - fmu:.1f} below it (fmi2DoStep runs the C kernel), of which the served "
+             f"set and get {exchange:.1f}"))
 
 
 if __name__ == "__main__":

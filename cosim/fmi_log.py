@@ -9,7 +9,7 @@ One line a call, in fmpy's ``fmi_call_logger`` format, after the instance's name
 
 The stepping loop's calls are logged too: with a log open, :meth:`FmuInstance.bound`
 and :meth:`FmuInstance.fast` return wrappers that log what the bare ctypes call did (a
-few microseconds a call; without a log they are the bare calls and cost nothing). The
+formatted line a call; without a log they are the bare calls and cost nothing). The
 FMUs' debug logging is always on (fmi2Instantiate with loggingOn = fmi2True): the master
 reads every message to tell a refused call from an accepted one, and the log file gets
 them as they come. Values are those after the call (fmpy's convention): an fmi2GetReal
