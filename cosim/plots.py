@@ -266,14 +266,13 @@ def _wells(out_dir, data, year, name, regions=None, summary=None) -> Path:
     for i, region in enumerate(regions.names):
         draw(np.flatnonzero(region_of == i), colours[i % len(colours)], region)
     draw(np.flatnonzero(region_of < 0), "0.6", "free, in no output region")
-    # the curves again, every 8th point, as lines that are not drawn: the legend's "best"
-    # place looks at lines only (it would cover the collections), and its search costs
-    # with every point it looks at
-    ax_q.plot(year[::8], Q[::8], visible=False)
     ax_q.autoscale_view()
     ax_q.set_ylabel("well rate Q_j [m³/s] (> 0 injects)")
     ax_q.set_title(f"{name}: {len(wells)} well rates, by the region each lies in")
-    ax_q.legend(ncol=3, fontsize=8)
+    # in a band above the curves: wherever "best" put it, rates that grow over the run
+    # (the feasible designs' 74 m3/s) ran under it
+    _headroom(ax_q, 0.3)
+    ax_q.legend(ncol=3, fontsize=8, loc="upper center")
     ax_q.ticklabel_format(axis="y", useOffset=False)
     for col in data.matching("controller.D"):
         D = data[col]

@@ -15,7 +15,7 @@ def drawn_figures(r, folder) -> dict:
     """The figures of ``r`` by name, as matplotlib drew them (not saved)."""
     drawn = {}
 
-    def keep(fig, path):
+    def keep(fig, path, layout=True, summary=None):
         drawn[path.stem] = fig
         return path
     mp = pytest.MonkeyPatch()
@@ -43,6 +43,16 @@ def test_the_references_are_drawn_over_the_pressures_with_room_for_the_legend(fi
     top = max(float(np.max(s.get_ydata())) for s in solid)
     low, high = ax.get_ylim()
     assert high - top >= 0.2 * (top - low)  # the legend's band above every curve
+
+
+def test_the_well_rates_leave_a_band_for_the_legend_above_every_curve(figures):
+    r, drawn = figures
+    ax = drawn["wells"].axes[0]
+    top = max(float(r[n].max()) for n in r.names if n.startswith("controller.Q["))
+    bottom = min(float(r[n].min()) for n in r.names if n.startswith("controller.Q["))
+    low, high = ax.get_ylim()
+    assert high - top >= 0.2 * (top - bottom)
+    assert ax.get_legend()._loc == 9  # upper center, in that band
 
 
 def test_the_error_norms_axis_starts_at_the_runs_errors_not_at_t0(figures):
