@@ -145,9 +145,11 @@ def cmd_build(args) -> int:
 
 def cmd_run(args) -> int:
     from .output_lock import check_writable
+    # a named --out before the scenario is read (which imports numpy) and before the
+    # scientific stack: refusing a name takes a moment
+    out = check_writable(Path(args.out)) if args.out else None
     scenario = load(args)
-    # before the scientific stack is imported: refusing a name takes a moment
-    out = check_writable(_out(args, scenario), parents=not args.out)
+    out = out or check_writable(_out(args, scenario), parents=True)
     if (out / "results.csv").exists():
         _say(f"replacing the results of an earlier run in {out}/")
     from .figure_workers import FigureWorkers

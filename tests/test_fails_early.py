@@ -222,3 +222,15 @@ def test_plot_of_a_malformed_summary_is_one_line_naming_it(capsys, tmp_path, sum
     code, err = _main(capsys, "plot", str(tmp_path))
     assert code == 1 and err.count("\n") == 0
     assert f"summary.json: not a run summary ({problem}" in err
+
+
+def test_a_bad_out_is_refused_before_numpy_is_imported(tmp_path):
+    """Issue 25: refusing a mistyped --out costs no scientific import (it was 1.6 s)."""
+    import subprocess
+    code = ("import sys; from cosim.cli import main; "
+            f"code = main(['run', '--out', {str(tmp_path / 'no' / 'such')!r}]); "
+            "print(code, sorted(m for m in ('numpy', 'scipy', 'skfem', 'fmpy', 'matplotlib') "
+            "if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.split(maxsplit=1) == ["1", "[]\n"], (done.stdout, done.stderr)
+    assert "does not exist" in done.stderr and not (tmp_path / "no").exists()
