@@ -147,11 +147,14 @@ def cmd_run(args) -> int:
     from .output_lock import check_writable
     # a named --out before the scenario is read (which imports numpy) and before the
     # scientific stack: refusing a name takes a moment
+    if args.fmi_log:
+        from .fmi_log import check_path
+        check_path(args.fmi_log)
     out = check_writable(Path(args.out)) if args.out else None
     scenario = load(args)
     out = out or check_writable(_out(args, scenario), parents=True)
     if (out / "results.csv").exists():
-        _say(f"replacing the results of an earlier run in {out}/")
+        _say(f"the results of an earlier run in {out}/ are replaced when this one completes")
     from .figure_workers import FigureWorkers
     from .folder import run_into  # the scientific stack: the figure workers inherit it
     with FigureWorkers(enabled=not args.no_plots) as figures:  # warm while the run steps
@@ -191,8 +194,10 @@ def _run(args, scenario, out: Path, run_into):
 
 
 def cmd_resume(args) -> int:
-    from .fmi_log import fmi_calls_to
+    from .fmi_log import check_path, fmi_calls_to
     from .folder import resume
+    if args.fmi_log:
+        check_path(args.fmi_log)
     from .observers import ProgressObserver
     from .output_lock import acquire
     out = Path(args.results)

@@ -18,6 +18,7 @@ shows what it read.
 from __future__ import annotations
 
 import contextlib
+import os
 from pathlib import Path
 from typing import TextIO
 
@@ -33,12 +34,25 @@ def fmi_calls_to(path: str | Path | None):
         yield None
         return
     previous = _sink
-    with open(path, "w", encoding="utf-8", buffering=1) as file:
+    try:
+        file = open(path, "w", encoding="utf-8", buffering=1)
+    except OSError as exc:
+        raise OSError(f"FMI log {path}: cannot write it ({exc.strerror or exc})") from None
+    with file:
         _sink = file
         try:
             yield file
         finally:
             _sink = previous
+
+
+def check_path(path: str | Path, option: str = "--fmi-log") -> None:
+    """Refuse, before any work, a log whose folder is missing or not writable."""
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise ValueError(f"{option} {path}: its folder {folder} does not exist")
+    if Path(path).is_dir() or not os.access(folder, os.W_OK):
+        raise ValueError(f"{option} {path}: cannot write a file there")
 
 
 def sink() -> TextIO | None:

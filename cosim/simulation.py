@@ -172,6 +172,9 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     setup = closed_loop.prepare(scenario)
     regions = setup.regions
     m_u = regions.m - 1
+    if scenario.outputs and not scenario.fmus:  # ours: their columns known before the work
+        recorded(inprocess_columns(closed_loop.external_inputs(
+            m_u, closed_loop.feedforward_wells(setup)), setup)[0], scenario.outputs, setup.n_r)
     wall = time.perf_counter()
     plant_path = controller_path = None
     our_plant, our_controller = foreign.ours(scenario, "plant"), \

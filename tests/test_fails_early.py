@@ -115,11 +115,17 @@ def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
     code, err = _main(capsys, "run", "--stop", "2d", "--no-plots", "--quiet", "--fmus",
                       str(fmu_dir), "--set", "plant.compressibility=6e-10")
     assert code == 0, err
-    assert "replacing" not in err
+    assert "replaced" not in err
+    # a run refused after the notice leaves the earlier results as they were
+    before = (tmp_path / "results" / "scenario-1" / "results.csv").read_bytes()
+    code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--quiet", "--fmus",
+                      str(fmu_dir), "--outputs", "plant.nothing*")
+    assert code == 1 and "'plant.nothing*' matches no column" in err
+    assert (tmp_path / "results" / "scenario-1" / "results.csv").read_bytes() == before
     code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--quiet", "--fmus",
                       str(fmu_dir), "--set", "plant.compressibility=6e-10")
-    assert code == 0 and "cosim: replacing the results of an earlier run in results/" \
-        "scenario-1/" in err
+    assert code == 0 and "cosim: the results of an earlier run in results/scenario-1/ are " \
+        "replaced when this one completes" in err
     summary = json.loads((tmp_path / "results" / "scenario-1" / "summary.json").read_text())
     assert summary["overrides"] == {"plant.compressibility": 6e-10}
     assert summary["plant_parameters"]["compressibility"] == 6e-10
@@ -234,3 +240,13 @@ def test_a_bad_out_is_refused_before_numpy_is_imported(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.stdout.split(maxsplit=1) == ["1", "[]\n"], (done.stdout, done.stderr)
     assert "does not exist" in done.stderr and not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("where, says", [("no/such/fmi.log", "its folder"),
+                                         (".", "cannot write a file there")])
+def test_an_fmi_log_that_cannot_be_written_is_refused_before_any_work(tmp_path, capsys,
+                                                                     where, says):
+    code, err = _main(capsys, "run", "--stop", "1d", "--out", str(tmp_path / "r"),
+                      "--fmi-log", str(tmp_path / where))
+    assert code == 1 and says in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "r").exists()
