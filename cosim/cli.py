@@ -131,7 +131,10 @@ def _checked(scenario) -> None:
         closed_loop.check_geometry(scenario)
         closed_loop.check_no_controller(scenario)
     else:
-        closed_loop.prepare(scenario)
+        setup = closed_loop.prepare(scenario)
+        if scenario.kind == "closed-loop":
+            from .simulation import check_outputs
+            check_outputs(setup)
 
 
 def cmd_build(args) -> int:
@@ -153,8 +156,6 @@ def cmd_run(args) -> int:
     out = check_writable(Path(args.out)) if args.out else None
     scenario = load(args)
     out = out or check_writable(_out(args, scenario), parents=True)
-    if (out / "results.csv").exists():
-        _say(f"the results of an earlier run in {out}/ are replaced when this one completes")
     from .figure_workers import FigureWorkers
     from .folder import run_into  # the scientific stack: the figure workers inherit it
     with FigureWorkers(enabled=not args.no_plots) as figures:  # warm while the run steps
@@ -179,6 +180,8 @@ def _run(args, scenario, out: Path, run_into):
     if cache:
         cache.load_weights()  # before the first W search: _checked prepares the scenario
     _checked(scenario)
+    if (out / "results.csv").exists():  # once the scenario is known to run
+        _say(f"the results of an earlier run in {out}/ are replaced when this one completes")
     names = ("ReservoirPlant",) if scenario.kind != "closed-loop" else None
     _fmus_ready(args, names, scenario.geometry)
     progress = Progress(scenario.name, _bar(args))

@@ -172,9 +172,7 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     setup = closed_loop.prepare(scenario)
     regions = setup.regions
     m_u = regions.m - 1
-    if scenario.outputs and not scenario.fmus:  # ours: their columns known before the work
-        recorded(inprocess_columns(closed_loop.external_inputs(
-            m_u, closed_loop.feedforward_wells(setup)), setup)[0], scenario.outputs, setup.n_r)
+    check_outputs(setup)
     wall = time.perf_counter()
     plant_path = controller_path = None
     our_plant, our_controller = foreign.ours(scenario, "plant"), \
@@ -279,6 +277,16 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     run = dispatch.run
     return Result(Table(run.recorded_columns, run.recorded_units, recorder.rows()), summary,
                   scenario, spin.baseline, events_map)
+
+
+def check_outputs(setup) -> None:
+    """A closed loop of our FMUs: its ``outputs`` patterns against its columns, known
+    before any work (those of an FMU not ours only once it is loaded)."""
+    s = setup.scenario
+    if s.outputs and not s.fmus:
+        external = closed_loop.external_inputs(setup.regions.m - 1,
+                                               closed_loop.feedforward_wells(setup))
+        recorded(inprocess_columns(external, setup)[0], s.outputs, setup.n_r)
 
 
 def _loop_fmus(setup, fmu_dir, build: bool) -> tuple[Path, Path]:

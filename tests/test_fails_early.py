@@ -121,6 +121,7 @@ def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
     code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--quiet", "--fmus",
                       str(fmu_dir), "--outputs", "plant.nothing*")
     assert code == 1 and "'plant.nothing*' matches no column" in err
+    assert "replaced" not in err  # refused before the notice
     assert (tmp_path / "results" / "scenario-1" / "results.csv").read_bytes() == before
     code, err = _main(capsys, "run", "--stop", "1d", "--no-plots", "--quiet", "--fmus",
                       str(fmu_dir), "--set", "plant.compressibility=6e-10")
