@@ -33,7 +33,7 @@ import numpy as np
 
 from fmi_facade import state_blob
 
-from .files import atomic_write, open_existing, partial_pattern
+from .files import atomic_write, open_existing, partial_pattern, sha256_of
 from .observers import CsvObserver, Observer, RunInfo
 from .table import rounded
 from .write_errors import naming
@@ -124,14 +124,6 @@ def remove(out_dir: Path) -> None:
     out_dir = Path(out_dir)
     for path in [out_dir / CHECKPOINT, *out_dir.glob(partial_pattern(out_dir / CHECKPOINT))]:
         path.unlink(missing_ok=True)
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(_CHUNK), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass

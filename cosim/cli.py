@@ -148,7 +148,7 @@ def cmd_build(args) -> int:
 
 def cmd_run(args) -> int:
     from .output_lock import check_writable
-    # a named --out before the scenario is read (which imports numpy) and before the
+    # the named files before the scenario is read (which imports numpy) and before the
     # scientific stack: refusing a name takes a moment
     if args.fmi_log:
         from .fmi_log import check_path
@@ -199,10 +199,10 @@ def _run(args, scenario, out: Path, run_into):
 def cmd_resume(args) -> int:
     from .fmi_log import check_path, fmi_calls_to
     from .folder import resume
-    if args.fmi_log:
-        check_path(args.fmi_log)
     from .observers import ProgressObserver
     from .output_lock import acquire
+    if args.fmi_log:
+        check_path(args.fmi_log)
     out = Path(args.results)
     if out.is_dir():  # held to the end, over the plots too, as cosim run's
         acquire(out, "")

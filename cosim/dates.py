@@ -27,3 +27,8 @@ def row_dates(start: dt.date, step: float):
         ticks = np.rint(np.asarray(seconds) / seconds_per_unit).astype(np.int64)
         return np.datetime_as_string(origin + ticks.astype(f"timedelta64[{unit}]"))
     return dates
+
+
+def with_date(names: list[str], units: list[str]) -> tuple[list[str], list[str]]:
+    """A results header's names and units with the date column after ``time``."""
+    return [names[0], COLUMN, *names[1:]], [units[0], UNIT, *units[1:]]

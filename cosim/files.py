@@ -16,6 +16,7 @@ never writes through it.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import secrets
 from contextlib import contextmanager
@@ -153,3 +154,12 @@ def open_existing(path: Path, mode: str = "rb+"):
     flags = (os.O_RDWR if "+" in mode else os.O_RDONLY) | getattr(os, "O_NOFOLLOW", 0) \
         | getattr(os, "O_CLOEXEC", 0)
     return os.fdopen(os.open(path, flags), mode)
+
+
+def sha256_of(path: Path) -> str:
+    """The sha256 of a file's bytes, read a MiB at a time."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()

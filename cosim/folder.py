@@ -25,6 +25,7 @@ import numpy as np
 
 from . import checkpoint, closed_loop, output_lock
 from .checkpoint import RUN, CheckpointError
+from .files import sha256_of
 from .fmus import CLOSED_LOOP, default_fmu_dir, fmu_identities, locate_fmus, source_identity
 from .observers import CsvObserver
 from .result import Result
@@ -186,7 +187,7 @@ def _complete(csv: CsvObserver, scenario: Scenario, result: Result) -> Table:
 
 
 def _production_sha256(scenario: Scenario) -> str | None:
-    return checkpoint.sha256_of(Path(scenario.production)) if scenario.production else None
+    return sha256_of(Path(scenario.production)) if scenario.production else None
 
 
 class _locked:

@@ -26,11 +26,11 @@ absent (null), not as zero.
 from __future__ import annotations
 
 import difflib
-import hashlib
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .files import sha256_of
 from .scenario import Scenario, ScenarioError
 
 INSTANCES = ("plant", "controller")
@@ -156,4 +156,4 @@ def summary_notes(scenario: Scenario, our_plant: bool, retargeted: bool) -> dict
 
 def file_identity(path: str | Path) -> str:
     """An FMU not ours, by the sha256 of its bytes."""
-    return "file:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return "file:" + sha256_of(Path(path))

@@ -26,9 +26,7 @@ from typing import Callable
 import numpy as np
 
 from . import row_writer
-from .dates import COLUMN as DATE_COLUMN
-from .dates import UNIT as DATE_UNIT
-from .dates import row_dates
+from .dates import row_dates, with_date
 from .files import open_existing, open_new
 from .forked import can_fork
 from .table import csv_header
@@ -221,7 +219,7 @@ class CsvObserver(Observer):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         names, units, dates = run.recorded_columns, run.recorded_units, None
         if self.calendar is not None:
-            names, units = [names[0], DATE_COLUMN, *names[1:]], [units[0], DATE_UNIT, *units[1:]]
+            names, units = with_date(names, units)
             dates = row_dates(*self.calendar)
         with naming(self.partial):
             if self.resume_at is None:

@@ -175,8 +175,9 @@ def stamp_unphysical(fig, summary: dict | None) -> None:
     fig.text(0.5, 0.55, "NOT PHYSICAL", ha="center", va="center", rotation=20, fontsize=60,
              color="red", alpha=0.2, zorder=10)
     name = summary.get("scenario")
-    fig.text(0.5, 0.40, (f"{name}: " if name else "") + warning.split("; ")[0], ha="center", va="center", fontsize=9,
-             color="red", zorder=10, bbox=dict(facecolor="white", edgecolor="red", alpha=0.8))
+    fig.text(0.5, 0.40, (f"{name}: " if name else "") + warning.split("; ")[0], ha="center",
+             va="center", fontsize=9, color="red", zorder=10,
+             bbox=dict(facecolor="white", edgecolor="red", alpha=0.8))
 
 
 def _save(fig, path: Path, layout: bool = True, summary: dict | None = None) -> Path:

@@ -222,15 +222,13 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
                 FmuInstance(controller_path, "controller") as controller:
             instances = {"plant": plant, "controller": controller}
             names = foreign.Names.of(scenario)
-            fed = _fed_inputs(closed_loop.external_inputs(m_u, n_ff), setup.n_r, names,
-                              controller)
+            inputs = closed_loop.external_inputs(m_u, n_ff)
+            fed = _fed_inputs(inputs, setup.n_r, names, controller)
             external = external[:, fed]
             master = Master(instances, [Connection(names.theirs(c.source),
                                                    names.theirs(c.target))
                                         for c in closed_loop.connections(m_u, regions.n)],
-                            [names.theirs(e) for e in
-                             np.array(closed_loop.external_inputs(m_u, n_ff))[fed]],
-                            scenario.ordering)
+                            [names.theirs(inputs[k]) for k in fed], scenario.ordering)
             columns, units = [names.column(c) for c in master.columns], master.units
             dispatch = _dispatch(every, columns, units, setup, first, checkpoint_state,
                                  spin.baseline)

@@ -40,10 +40,11 @@ from . import closed_loop
 from .fmus import CLOSED_LOOP, locate_fmus
 from .scenario import Scenario
 from .spinup import spin_up_fmu
+from .start_values import SSV, ssv_parameter
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+      "ssv": SSV}
 PARAMETER_SET = "initialValues"
 
 
@@ -75,10 +76,7 @@ def _parameters(component, values: dict, variables):
     pset = SubElement(holder, "ssv:ParameterSet", {"version": "1.0", "name": PARAMETER_SET})
     params = SubElement(pset, "ssv:Parameters")
     for name, value in values.items():
-        p = SubElement(params, "ssv:Parameter", {"name": name})
-        kind = variables[name].type
-        SubElement(p, f"ssv:{kind}",
-                   {"value": str(int(value)) if kind == "Integer" else repr(float(value))})
+        ssv_parameter(params, name, variables[name].type, value)
 
 
 def start_values(scenario: Scenario, fmu_dir: Path, build: bool = True) -> dict[str, dict]:

@@ -90,6 +90,15 @@ def _ssv(raw: bytes, path: Path) -> dict[str, dict]:
     return out
 
 
+def ssv_parameter(parameters, name: str, kind: str, value) -> None:
+    """One ``ssv:Parameter`` of ``kind`` ("Real" or "Integer") under ``parameters``, an
+    ``ssv:Parameters`` element (this file's, or the one an SSP's ssd holds)."""
+    from xml.etree.ElementTree import SubElement
+    p = SubElement(parameters, "ssv:Parameter", {"name": name})
+    SubElement(p, f"ssv:{kind}",
+               {"value": str(int(value)) if kind == "Integer" else repr(float(value))})
+
+
 def write_ssv(path: str | Path, values: dict[str, dict], name: str = "start-values") -> Path:
     """``values`` (as :func:`read_start_values` returns them) as an SSV file; an array
     value is written element by element."""
@@ -102,9 +111,8 @@ def write_ssv(path: str | Path, values: dict[str, dict], name: str = "start-valu
             names = [variable] if len(items) == 1 and not isinstance(value, (list, tuple)) \
                 else [f"{variable}[{i + 1}]" for i in range(len(items))]
             for element, v in zip(names, items):
-                p = SubElement(params, "ssv:Parameter", {"name": f"{section}.{element}"})
                 kind = "Integer" if isinstance(v, int) and not isinstance(v, bool) else "Real"
-                SubElement(p, f"ssv:{kind}", {"value": repr(v) if kind == "Real" else str(v)})
+                ssv_parameter(params, f"{section}.{element}", kind, v)
     indent(root)  # a file users edit
     path = Path(path)
     path.write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root) + b"\n")

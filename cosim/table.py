@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .dates import COLUMN as DATE_COLUMN
-from .dates import UNIT as DATE_UNIT
+from .dates import with_date
 from .files import atomic_write
 
 
@@ -60,8 +60,7 @@ class Table:
         column (:func:`cosim.dates.row_dates`) whose text goes after it, as a date column."""
         if dates is None:
             return atomic_write(path, self.header() + format_rows(self.rows, digits))
-        header = csv_header([self.names[0], DATE_COLUMN, *self.names[1:]],
-                            [self.units[0], DATE_UNIT, *self.units[1:]])
+        header = csv_header(*with_date(self.names, self.units))
         return atomic_write(path, header + format_rows(self.rows, digits,
                                                        dates(self.rows[:, 0])))
 
