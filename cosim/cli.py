@@ -1003,7 +1003,7 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
     """The command line; ``exiting``: the process ends when this returns (see entry)."""
     import signal
 
-    from .interrupt import Interrupted, install
+    from .interrupt import install
     args = None
     guard = install()
     guard.ignore_after = exiting
@@ -1014,25 +1014,36 @@ def main(argv: list[str] | None = None, exiting: bool = False) -> int:
             _warnings_as_messages()
             return args.func(args)
     except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        # an explicit checkpoint keeps its partial results; nothing else stays half-written
-        checkpointed = getattr(args, "func", None) is cmd_resume \
-            or bool(getattr(args, "checkpoint_every", None))
-        guard.remove_partials(keep_names=["results.csv.partial"] if checkpointed else ())
-        _remove_made_folders()
-        print(f"cosim: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
-        return Interrupted(signum).exit_code
+        return _interrupted(guard, args, getattr(exc, "signum", signal.SIGINT))
     except BrokenPipeError:  # stdout closed by its reader (cosim cache | head): not an error
         import os  # to say, and the interpreter's last flush would fail on it too
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except Exception as exc:
+        if guard.raised:
+            # the signal's Interrupted, turned into another exception on its way out: a
+            # C extension being imported (pybind11's "initialization failed") does that
+            return _interrupted(guard, args, guard.pending)
         if args is not None and args.debug:
             raise
         _remove_made_folders()
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"cosim: error: {message}", file=sys.stderr)
         return 1
+
+
+def _interrupted(guard, args, signum: int) -> int:
+    """Ctrl-C or SIGTERM: the partial files and made folders removed, one line, 130/143."""
+    import signal
+
+    from .interrupt import Interrupted
+    # an explicit checkpoint keeps its partial results; nothing else stays half-written
+    checkpointed = getattr(args, "func", None) is cmd_resume \
+        or bool(getattr(args, "checkpoint_every", None))
+    guard.remove_partials(keep_names=["results.csv.partial"] if checkpointed else ())
+    _remove_made_folders()
+    print(f"cosim: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+    return Interrupted(signum).exit_code
 
 
 def _warnings_as_messages() -> None:

@@ -272,3 +272,27 @@ def test_a_signal_during_a_long_native_call_ends_convergence_at_once(tmp_path, s
                 .read_text().split()]
     _ends_at_once(proc, signum, "the command waited for the native call to end")
     assert children and not any(Path(f"/proc/{pid}").exists() for pid in children)
+
+
+def test_a_signal_an_extension_turns_into_another_error_is_still_the_signal(monkeypatch,
+                                                                            capsys):
+    """Seen in CI: SIGINT 1.2 s into a run, during the imports, which include pybind11
+    extensions (scipy.spatial's, matplotlib's) whose init turns any exception into
+    ImportError("initialization failed"); the command said "cosim: error: initialization
+    failed" and exited 1."""
+    from cosim import cli
+
+    def importing_an_extension(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the handler raises Interrupted here
+        except BaseException:
+            raise ImportError("initialization failed") from None
+        raise AssertionError("no signal came")
+    monkeypatch.setattr(cli, "cmd_list", importing_an_extension)
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        assert cli.main(["list"]) == 130
+    finally:  # main leaves SIGINT ignored after an interruption: this process goes on
+        signal.signal(signal.SIGINT, previous)
+    assert capsys.readouterr().err == "cosim: interrupted (SIGINT)\n"
