@@ -27,10 +27,10 @@ def inprocess_columns(external_names: list[str], setup: LoopSetup | None = None
     for the geometry of ``setup`` (default: the installed one)."""
     from controller_fmu.table import controller_table
     from plant_fmu.fmu import ReservoirPlant, plant_table
-    from plant_fmu.model import _cached_geometry
+    from reservoir.geometry import load_geometry
     columns, units = ["time"], ["s"]
     ctrl = controller_table(setup.regions if setup else None)
-    plant = plant_table(_cached_geometry(setup.geometry)) if setup else ReservoirPlant.TABLE
+    plant = plant_table(load_geometry(setup.geometry)) if setup else ReservoirPlant.TABLE
     for instance, table in (("plant", plant), ("controller", ctrl)):
         for v in table.rows:
             if v.causality == "output" and v.type == "Real":

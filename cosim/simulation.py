@@ -364,8 +364,8 @@ def _node_events(state) -> np.ndarray:
 
 
 def _event_region_names(geometry: str) -> tuple[str, ...]:
-    from plant_fmu.model import _cached_geometry
-    return _cached_geometry(str(geometry)).event_region_names
+    from reservoir.geometry import load_geometry
+    return load_geometry(geometry).event_region_names
 
 
 def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:

@@ -15,11 +15,11 @@ import numpy as np
 from fmi_facade import kernels, state_blob
 from fmi_facade.slave import StepFailed, TableSlave
 from fmi_facade.variables import SECONDS_PER_YEAR, Var, VariableTable
-from reservoir.geometry import DEFAULT_GEOMETRY, Geometry
+from reservoir.geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 from reservoir.parameters import MAX_REFINEMENT, PRESSURE_LIMIT_MAX, PlantParameters
 
 from .kernel import PlantKernel
-from .model import LIMIT_OUTPUTS, NEGLIGIBLE_STEP, PlantState, ReservoirModel, _cached_geometry
+from .model import LIMIT_OUTPUTS, NEGLIGIBLE_STEP, PlantState, ReservoirModel
 
 MODEL_IDENTIFIER = "ReservoirPlant"
 INITIAL_STATE_FILE = "initial_state.bin"
@@ -147,7 +147,7 @@ def plant_table(geometry: Geometry) -> VariableTable:
     return VariableTable(rows)
 
 
-_GEOMETRY = _cached_geometry(str(DEFAULT_GEOMETRY))
+_GEOMETRY = load_geometry(DEFAULT_GEOMETRY)
 _BY_DIGEST: dict = {}
 
 

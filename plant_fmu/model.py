@@ -51,12 +51,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from reservoir.fem import Discretization, discretize
+from reservoir.fem import discretization
 from reservoir.geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 from reservoir.parameters import PlantParameters
 
@@ -104,24 +103,14 @@ def p1_area_below(corners: np.ndarray, area: np.ndarray, level: float) -> float:
     return float(area @ share)
 
 
-@lru_cache(maxsize=8)
-def _cached_discretization(geometry: Geometry, level: int) -> Discretization:
-    return discretize(geometry, level)
-
-
-@lru_cache(maxsize=4)
-def _cached_geometry(path: str) -> Geometry:
-    return load_geometry(path)
-
-
 class ReservoirModel:
     def __init__(self, params: PlantParameters = PlantParameters(),
                  geometry: Geometry | str | None = None):
         if geometry is None or isinstance(geometry, str):
-            geometry = _cached_geometry(str(geometry or DEFAULT_GEOMETRY))
+            geometry = load_geometry(geometry or DEFAULT_GEOMETRY)
         self.params = params
         self.geometry = geometry
-        self.disc = _cached_discretization(geometry, int(params.refinement))
+        self.disc = discretization(geometry, int(params.refinement))
         self.diffusion = ImplicitDiffusion(self.disc.M, self.disc.K, params.diffusivity,
                                            self.disc.F / (params.compressibility
                                                           * params.thickness))

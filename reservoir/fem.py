@@ -15,6 +15,7 @@ P1 fields: y_k = w_k . u with (w_k)_j = int_{V_k} phi_j dA / |V_k|.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -72,3 +73,10 @@ def discretize(geometry: Geometry, level: int = 0) -> Discretization:
         mean_weights=total / total.sum(), area=float(total.sum()),
         density=geometry.density(mesh.p.T / 1e3), well_region=well_region,
     )
+
+
+@lru_cache(maxsize=8)
+def discretization(geometry: Geometry, level: int = 0) -> Discretization:
+    """:func:`discretize`, once per geometry (by identity: :func:`load_geometry` gives one
+    object per file content) and level, shared by the plant, the regions and the master."""
+    return discretize(geometry, level)

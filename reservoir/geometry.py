@@ -239,8 +239,24 @@ def load_geometry(path: str | Path = DEFAULT_GEOMETRY) -> Geometry:
     return parse_geometry(raw, source)
 
 
+#: geometries already read, by (sha256 of the bytes, source): a run reads the same file in
+#: the master, the plant and the controller, and its checks cost ~25 ms a read. A
+#: Geometry is frozen, so sharing one is safe; an edited file has another digest.
+_PARSED: dict[tuple[str, str], Geometry] = {}
+_PARSED_MAX = 8
+
+
 def parse_geometry(raw: bytes, source: Path = Path("<geometry>")) -> Geometry:
     """A geometry from a file's bytes (``source`` names it in errors)."""
+    key = (hashlib.sha256(raw).hexdigest(), str(source))
+    if key not in _PARSED:
+        if len(_PARSED) >= _PARSED_MAX:
+            del _PARSED[next(iter(_PARSED))]
+        _PARSED[key] = _parse_geometry(raw, source)
+    return _PARSED[key]
+
+
+def _parse_geometry(raw: bytes, source: Path) -> Geometry:
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:  # its text would quote the file's bytes

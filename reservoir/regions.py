@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fem import discretize
+from .fem import discretization
 from .geometry import DEFAULT_GEOMETRY, Geometry, load_geometry
 
 #: demand-row slots of the controller and signals interfaces (D[1..N_R_MAX]); the
@@ -62,7 +62,7 @@ def regions_of(geometry: Geometry, path: str | None = None) -> OutputRegions:
     remainder has no incidence: its column of B0 is zero."""
     if geometry.digest in _BY_DIGEST:
         return _BY_DIGEST[geometry.digest]
-    disc = discretize(geometry, 0)
+    disc = discretization(geometry, 0)
     m = geometry.n_pressure_regions + 1
     incidence = np.zeros((m, geometry.n_wells))
     held = disc.well_region < m

@@ -130,7 +130,7 @@ def report(rule: str, bad: list[Import]) -> str:
 
 def test_walker_finds_module_level_and_function_level_imports():
     model = [i for i in imports("plant_fmu") if i.file == "plant_fmu/model.py"]
-    assert any(i.module == "reservoir.fem" and "discretize" in i.names and not i.in_function
+    assert any(i.module == "reservoir.fem" and "discretization" in i.names and not i.in_function
                for i in model), model
     assert any(i.module == "plant_fmu.diffusion" for i in model), "relative import unresolved"
     # controller_fmu/build.py imports its table inside a nested function, relatively

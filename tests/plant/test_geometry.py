@@ -56,3 +56,17 @@ def test_malformed_toml_names_the_file(tmp_path):
     path.write_text("outline = [[0, 0], [1,")
     with pytest.raises(GeometryError, match=re.escape(str(path)) + ".*not valid TOML"):
         load_geometry(path)
+
+
+def test_a_file_is_read_again_once_its_content_changes(tmp_path):
+    # geometries are kept by the sha256 of the file's bytes: the same content is one
+    # object (the plant's matrices are kept per object), an edit is read anew
+    path = edited(tmp_path, "floor = ", "floor = ")
+    first = load_geometry(path)
+    assert load_geometry(path) is first
+    text = path.read_text()
+    path.write_text(text.replace("[[wells]]", "[[wells]]\n# an edit", 1))
+    again = load_geometry(path)
+    assert again is not first and again.digest != first.digest
+    path.write_text(text)
+    assert load_geometry(path).digest == first.digest
