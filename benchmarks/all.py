@@ -95,9 +95,9 @@ def whole_run(fmus: Path, repeat: int) -> None:
 def step_costs(fmus: Path, repeat: int) -> None:
     from controller_fmu.configure import build_law
     from controller_fmu.law import SampledSuperTwisting
-    from cosim import closed_loop
-    from cosim.scenario import load_scenario
-    from cosim.simulation import simulate
+    from cosim.engine import closed_loop
+    from cosim.scenarios.reader import load_scenario
+    from cosim.engine.simulation import simulate
     from plant_fmu.model import ReservoirModel
     from reservoir.parameters import PlantParameters
     from threadpoolctl import threadpool_limits
@@ -148,8 +148,8 @@ def step_costs(fmus: Path, repeat: int) -> None:
 
 
 def scaling(fmus: Path, levels, loaded: bool) -> None:
-    from cosim.scenario import load_scenario
-    from cosim.simulation import simulate
+    from cosim.scenarios.reader import load_scenario
+    from cosim.engine.simulation import simulate
     from plant_fmu.model import ReservoirModel
     from reservoir.parameters import PlantParameters
     load = None
@@ -200,7 +200,7 @@ def main(argv=None) -> None:
                    help="also count instructions a step under valgrind (instructions.py)")
     a.add_argument("--page", type=Path, help="also write the output as this markdown page")
     args = a.parse_args(argv)
-    from cosim.fmus import build_fmus
+    from cosim.engine.fmus import build_fmus
     build_fmus(args.fmus)
     if args.page:
         with _Tee() as printed:

@@ -7,7 +7,7 @@ Python (docs/design.md); fmi2DoStep always goes through pythonfmu's C++ wrapper 
 Python slave's ``do_step``. This script builds, in a temporary folder, an FMU with
 pythonfmu alone whose slave has one Real input and one output and a ``do_step`` that
 returns True, and times from this process, with the master's raw ctypes calls
-(cosim.compat.raw_function, preallocated arrays):
+(cosim.engine.compat.raw_function, preallocated arrays):
 
   * fmi2DoStep of the empty slave (the least a Python-stepped FMU costs a step);
   * fmi2GetReal of one value from the empty slave (pythonfmu's own path, with the GIL and
@@ -62,7 +62,7 @@ def main(argv=None) -> None:
     from fmpy.fmi2 import FMU2Slave
     from pythonfmu import FmuBuilder
 
-    from cosim.compat import raw_function
+    from cosim.engine.compat import raw_function
     with tempfile.TemporaryDirectory(prefix="boundary_floor_") as tmp:
         script = Path(tmp) / "EmptySlave.py"
         script.write_text(SLAVE)
@@ -106,7 +106,7 @@ def ours(args) -> None:
     import numpy as np
     from threadpoolctl import threadpool_limits
 
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
     from plant_fmu.model import ReservoirModel
     day = 86400.0
     plant = FmuInstance(args.fmus / "ReservoirPlant.fmu", "plant")

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.fmus import build_fmus
-from cosim.simulation import simulate
-from cosim.scenario import load_scenario
+from cosim.engine.fmus import build_fmus
+from cosim.engine.simulation import simulate
+from cosim.scenarios.reader import load_scenario
 
 DAY, YEAR = 86400.0, 365.25 * 86400.0
 
@@ -65,7 +65,7 @@ def main(argv=None):
     rows = []
     for level in range(args.max_level + 1):
         sl = fresh.with_options(overrides={"plant": {"refinement": float(level)}})
-        from cosim.closed_loop import prepare
+        from cosim.engine.closed_loop import prepare
         from plant_fmu.model import ReservoirModel
         elements = ReservoirModel(prepare(sl).plant_params).disc.mesh.mesh.t.shape[1]
         cost = {e: loop_time(sl, e, args.fmus, key="wall_time_steps_s") / sl.n_steps

@@ -34,12 +34,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import signals  # noqa: E402
-from cosim.closed_loop import prepare  # noqa: E402
+from cosim.scenarios import signals  # noqa: E402
+from cosim.engine.closed_loop import prepare  # noqa: E402
 from cosim.optimal.bound import demand_bound, pressure_bound  # noqa: E402
 from cosim.optimal.problem import problem_for  # noqa: E402
-from cosim.scenario import load_scenario  # noqa: E402
-from cosim.spinup import spin_up_pure  # noqa: E402
+from cosim.scenarios.reader import load_scenario  # noqa: E402
+from cosim.engine.spinup import spin_up_pure  # noqa: E402
 from plant_fmu.calibration import calibrate_width, events_for_width  # noqa: E402
 from plant_fmu.model import ReservoirModel  # noqa: E402
 from reservoir.geometry import Region, load_geometry  # noqa: E402

@@ -9,9 +9,10 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from cosim.durations import parse_duration
-from cosim.simulation import simulate
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.scenarios.durations import parse_duration
+from cosim.engine.simulation import simulate
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
 
 
 def variants(base):

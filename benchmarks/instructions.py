@@ -43,8 +43,8 @@ def child(kind: str, steps: int, fmus: Path) -> None:
         elif kind.startswith("law"):
             from controller_fmu.configure import build_law
             from controller_fmu.law import SampledSuperTwisting
-            from cosim import closed_loop
-            from cosim.scenario import load_scenario
+            from cosim.engine import closed_loop
+            from cosim.scenarios.reader import load_scenario
             params = closed_loop.prepare(load_scenario("scenario-1")).controller_params
             if kind == "law-limited":
                 # every step limited, the demand reachable (see benchmarks/all.py)
@@ -68,9 +68,9 @@ def child(kind: str, steps: int, fmus: Path) -> None:
 def _loop(engine: str, steps: int, fmus: Path) -> None:
     from dataclasses import replace
 
-    from cosim.observers import Observer
-    from cosim.scenario import load_scenario
-    from cosim.simulation import simulate
+    from cosim.results.observers import Observer
+    from cosim.scenarios.reader import load_scenario
+    from cosim.engine.simulation import simulate
 
     class Markers(Observer):
         """Counters over steps 2..steps + 1 (the first step warms the caches)."""
@@ -116,7 +116,7 @@ def main(argv=None) -> None:
     if not shutil.which("valgrind"):
         print("instructions: valgrind is not installed; skipped")
         return
-    from cosim.fmus import build_fmus
+    from cosim.engine.fmus import build_fmus
     build_fmus(args.fmus)
     n = {}
     for kind in KINDS:

@@ -26,11 +26,12 @@ from scipy.sparse.linalg import splu
 
 from controller_fmu.configure import build_law
 from controller_fmu.law import tracking_errors
-from cosim import closed_loop, signals
-from cosim.durations import parse_duration
-from cosim.simulation import simulate
-from cosim.scenario import load_scenario
-from cosim.spinup import spin_up_pure
+from cosim.engine import closed_loop
+from cosim.scenarios import signals
+from cosim.scenarios.durations import parse_duration
+from cosim.engine.simulation import simulate
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.spinup import spin_up_pure
 from plant_fmu.model import ReservoirModel
 from reservoir.production import RESERVOIR_M3_PER_SURFACE_M3
 

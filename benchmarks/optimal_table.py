@@ -4,7 +4,7 @@ without and with the pressure limits, for a scenario whose demand is physical (W
     python benchmarks/optimal_table.py [SCENARIO] [--budget 150] [--limits none,30,10,3,1]
                                        [--pressure both|on|off]
 
-Each row is one ``cosim optimise`` computation (cosim.optimise.optimal_operation), not
+Each row is one ``cosim optimise`` computation (cosim.engine.optimise.optimal_operation), not
 cached here, so the figures are measured now; it prints the machine, date and commit.
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.optimise import optimal_operation  # noqa: E402
-from cosim.scenario import load_scenario  # noqa: E402
+from cosim.engine.optimise import optimal_operation  # noqa: E402
+from cosim.scenarios.reader import load_scenario  # noqa: E402
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ import argparse
 import time
 
 import cosim
-from cosim.perturbation import perturbation_rate
+from cosim.studies.perturbation import perturbation_rate
 
 
 def main() -> None:

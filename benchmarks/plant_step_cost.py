@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from cosim.fmu_instance import FmuInstance
+from cosim.engine.fmu_instance import FmuInstance
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.model import ReservoirModel
 from reservoir.parameters import PlantParameters

@@ -12,9 +12,9 @@ import argparse
 
 import numpy as np
 
-from cosim.durations import parse_duration
-from cosim.simulation import simulate
-from cosim.scenario import load_scenario
+from cosim.scenarios.durations import parse_duration
+from cosim.engine.simulation import simulate
+from cosim.scenarios.reader import load_scenario
 
 STEPS = {"1d": 86400.0, "6h": 21600.0, "1h": 3600.0}
 

@@ -12,11 +12,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.durations import parse_duration
-from cosim.fmus import build_fmus
-from cosim.simulation import simulate
-from cosim.scenario import load_scenario
-from cosim.sweep import factors, sample_scenario, sweep
+from cosim.scenarios.durations import parse_duration
+from cosim.engine.fmus import build_fmus
+from cosim.engine.simulation import simulate
+from cosim.scenarios.reader import load_scenario
+from cosim.studies.sweep import factors, sample_scenario, sweep
 
 
 def main(argv=None):

@@ -26,7 +26,7 @@ def build_controller_fmu(out_dir: str | Path, force: bool = False, geometry=None
     regions, raw, identifier = output_regions(), None, MODEL_IDENTIFIER
     if geometry is not None and output_regions(str(geometry)).digest != regions.digest:
         regions, raw = output_regions(str(geometry)), Path(geometry).read_bytes()
-        identifier = f"{MODEL_IDENTIFIER}_{regions.digest[:8]}"  # cosim.fmus.model_identifier
+        identifier = f"{MODEL_IDENTIFIER}_{regions.digest[:8]}"  # cosim.engine.fmus: model_identifier
 
     def table():
         from .table import controller_table  # needs the geometry: import only to build

@@ -12,10 +12,10 @@ those frames; then it raises :class:`Interrupted` (a ``KeyboardInterrupt``), whi
 ``with`` blocks that own the instances unwind in order. Later signals are noted and
 ignored, so the clean-up itself is never cut short.
 
-Every FMI call the toolkit makes goes through :mod:`cosim.fmu_instance`, and the code an
+Every FMI call the toolkit makes goes through :mod:`cosim.engine.fmu_instance`, and the code an
 FMU runs is called from there: Python links the frames of a call made back into it from
 C (pythonfmu's) to the frame that made the C call. So a frame of that module, or of
-:mod:`cosim.compat`, on the stack is what "inside" means (and, should the link ever be
+:mod:`cosim.engine.compat`, on the stack is what "inside" means (and, should the link ever be
 missing, a frame of code loaded from an FMU's resources folder). The FMU packages'
 frames alone are not: the master runs them too, outside any FMI call, for the W search
 (up to 9.5 s, which a Ctrl-C had to wait out), the B0 matrix or a build.
@@ -40,7 +40,7 @@ from pathlib import Path
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 #: the files whose frames are inside an FMI call (every call goes through them) or inside
 #: our own instance bookkeeping, so that an instance is never half created or half freed
-_OWN_FILES = {"fmu_instance.py", "compat.py"}
+_OWN_FILES = {("cosim", "engine", "fmu_instance.py"), ("cosim", "engine", "compat.py")}
 RECHECK_S = 0.02
 
 
@@ -61,7 +61,7 @@ def _unsafe(frame) -> bool:
     while frame is not None:
         path = frame.f_code.co_filename
         parts = Path(path).parts
-        if len(parts) >= 2 and parts[-2] == "cosim" and parts[-1] in _OWN_FILES:
+        if parts[-3:] in _OWN_FILES:
             return True
         if _in_fmu_resources(path):
             return True

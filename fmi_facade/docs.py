@@ -7,7 +7,7 @@ description. Each FMU readme holds its table between the markers
     <!-- variables:begin -->
     <!-- variables:end -->
 
-and ``python -m cosim.fmu_docs --update`` (:mod:`cosim.fmu_docs`, which knows the
+and ``python -m cosim.engine.fmu_docs --update`` (:mod:`cosim.engine.fmu_docs`, which knows the
 three FMUs) rewrites those blocks in place; ``tests/test_fmu_docs.py`` checks them.
 """
 from __future__ import annotations

@@ -20,6 +20,6 @@ def build_plant_fmu(out_dir: str | Path, force: bool = False, geometry=None) -> 
     if geometry is not None and Path(geometry).read_bytes() != cls.GEOMETRY.raw:
         raw = Path(geometry).read_bytes()
         cls = cls.for_geometry(raw)
-        identifier = f"{identifier}_{cls.DIGEST[:8]}"  # cosim.fmus.model_identifier
+        identifier = f"{identifier}_{cls.DIGEST[:8]}"  # cosim.engine.fmus.model_identifier
     return build_if_stale("plant_fmu.fmu", identifier, lambda: cls.TABLE,
                           cls.description, PACKAGES, out_dir, force, cls.DIGEST, raw)

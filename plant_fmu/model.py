@@ -33,7 +33,7 @@ The state also keeps the node integrals themselves, summed since the seismicity 
 started: node_events_n = int R_n dt [events]. Since N = sum_n w_n node_events_n with the
 mean weights w_n = int phi_n dA / A, the P1 field node_events / A is the events' spatial
 density [1/m^2], whose integral over the reservoir is N: the map of where the events fall
-(:mod:`cosim.event_map`). The FMU carries it in its serialised state, not as outputs.
+(:mod:`cosim.results.event_map`). The FMU carries it in its serialised state, not as outputs.
 
 The last outputs report the field against the pressure limits of the parameters
 (u_lower, u_upper), which do not enter the dynamics: u_min and u_max, the nodal extremes
@@ -79,7 +79,7 @@ class PlantState:
     events_region: np.ndarray | None = None
     #: (N,) int R dt at each node since the seismicity clock started [events]; None:
     #: zeros. mean_weights . node_events = events, and node_events / A is the events'
-    #: spatial density [1/m^2] (:mod:`cosim.event_map`)
+    #: spatial density [1/m^2] (:mod:`cosim.results.event_map`)
     node_events: np.ndarray | None = None
 
 

@@ -71,6 +71,6 @@ def short_scenario():
     """Scenario 1 over one year from a coarse (30-day) spin-up: fast, still the full loop."""
     from dataclasses import replace
 
-    from cosim.scenario import load_scenario
+    from cosim.scenarios.reader import load_scenario
     s = load_scenario("scenario-1").with_options(duration=365 * 86400.0)
     return replace(s, spin_up_step=30 * 86400.0, transient=90 * 86400.0)

@@ -96,7 +96,7 @@ def test_run_with_a_cache_folder_that_cannot_be_made_warns_and_succeeds(tmp_path
 def test_builds_started_together_in_one_folder_all_succeed(tmp_path):
     """Three `cosim build` at once into one empty folder (as runs started together do):
     every one succeeds, and the FMUs they leave are whole and up to date."""
-    from cosim.fmus import stale
+    from cosim.engine.fmus import stale
     out = tmp_path / "fmus"
     runs = [subprocess.Popen([sys.executable, "-m", "cosim.cli", "build", "--out", str(out)],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

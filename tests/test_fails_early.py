@@ -9,9 +9,14 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import cli, signals
-from cosim.durations import UNITS
-from cosim.scenario import ScenarioError, load_scenario
+from cosim import cli
+from cosim.cli.common import load
+from cosim.cli.show import builtin_text
+from cosim.cli.ssp import ecos_command
+from cosim.scenarios import signals
+from cosim.scenarios.durations import UNITS
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
 
 YEAR, DAY = UNITS["y"], UNITS["d"]
 
@@ -34,7 +39,7 @@ def test_an_ecospy_whose_library_does_not_load_still_names_the_command(monkeypat
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "ecospy", raising=False)
     monkeypatch.setattr("shutil.which", lambda name: None)
-    assert "libtbb12" in cli._ecos_command()
+    assert "libtbb12" in ecos_command()
 
 
 def test_convergence_levels_beyond_the_plant_are_refused(capsys):
@@ -60,20 +65,20 @@ def test_calendar_durations_at_a_day_are_run(duration):
 
 
 def test_a_step_that_runs_a_little_past_the_duration_is_said(capsys):
-    cli.load(cli.parser().parse_args(["run", "--step", "2y"]))
+    load(cli.parser().parse_args(["run", "--step", "2y"]))
     assert "16 steps of 2y run to 32y, 1y beyond the duration" in capsys.readouterr().err
-    cli.load(cli.parser().parse_args(["run", "--stop", "1mo"]))  # 0.56 d of 30.4 d: 1.8 %
+    load(cli.parser().parse_args(["run", "--stop", "1mo"]))  # 0.56 d of 30.4 d: 1.8 %
     assert "beyond the duration" in capsys.readouterr().err
-    cli.load(cli.parser().parse_args(["run", "--stop", "1y"]))  # 0.75 d of 365.25 d
+    load(cli.parser().parse_args(["run", "--stop", "1y"]))  # 0.75 d of 365.25 d
     assert capsys.readouterr().err == ""
 
 
 def test_a_step_far_from_the_scenarios_is_warned_about_once_accepted(capsys):
     args = cli.parser().parse_args(["run", "--step", "6h", "--stop", "30d"])
-    cli.load(args)
+    load(args)
     assert capsys.readouterr().err == ""
     args = cli.parser().parse_args(["run", "--step", "1h", "--stop", "30d"])
-    assert cli.load(args).step == 3600.0
+    assert load(args).step == 3600.0
     assert "0.0417 times the scenario's step (1d)" in capsys.readouterr().err
 
 
@@ -131,7 +136,7 @@ def test_a_refused_command_leaves_no_folder_and_a_missing_parent_is_refused(
     assert summary["overrides"] == {"plant.compressibility": 6e-10}
     assert summary["plant_parameters"]["compressibility"] == 6e-10
     assert summary["versions"]["numpy"] == np.__version__
-    from cosim.fmus import fmu_identity
+    from cosim.engine.fmus import fmu_identity
     assert summary["fmus"]["ReservoirPlant"] == fmu_identity(
         fmu_dir / "ReservoirPlant.fmu", "ReservoirPlant")
 
@@ -159,7 +164,7 @@ def test_the_api_names_itself_and_an_unknown_unit_lists_the_columns():
         cosim.simulate(stop=-1)
     with pytest.raises(ScenarioError, match=r"^simulate\(\): ordering: expected one of"):
         cosim.simulate(ordering="jac")
-    from cosim.table import Table
+    from cosim.results.table import Table
     with pytest.raises(KeyError, match=r"no column 'nope' \(columns: time, x"):
         Table(["time", "x"], ["s", "1"], np.zeros((1, 2))).unit("nope")
 
@@ -179,8 +184,8 @@ def test_show_prints_a_builtin_that_runs_from_anywhere_once_copied(capsys, tmp_p
 
 def test_cache_lists_and_clears_what_runs_kept(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    from cosim.cache import default_cache_dir
-    from cosim.feedforward import optimal_cache_dir
+    from cosim.engine.cache import default_cache_dir
+    from cosim.engine.feedforward import optimal_cache_dir
     default_cache_dir().mkdir(parents=True)
     (default_cache_dir() / ("a" * 64 + ".spinup")).write_bytes(b"x" * 1000)
     (optimal_cache_dir() / "optimal-b").mkdir(parents=True)
@@ -209,7 +214,7 @@ def test_simulate_reports_progress_and_an_unwritable_fmu_folder_in_one_line(
 
 
 def test_a_scenario_file_reports_every_bad_common_field_at_once(tmp_path):
-    text = "\n".join(line for line in cli.builtin_text("scenario-1").splitlines()
+    text = "\n".join(line for line in builtin_text("scenario-1").splitlines()
                      if not line.startswith("start")).replace('step = "1d"', 'step = "1q"')
     (tmp_path / "mine.toml").write_text(text)
     with pytest.raises(ScenarioError, match=r"mine.toml: start: missing; step: invalid "

@@ -8,7 +8,7 @@ import pytest
 from matplotlib.colors import to_rgb
 
 import cosim
-from cosim import plots
+from cosim.results import plots
 
 
 def drawn_figures(r, folder) -> dict:

@@ -7,13 +7,13 @@ from itertools import product
 
 import pytest
 
-from cosim import fmu_docs
+from cosim.engine import fmu_docs
 from fmi_facade import docs
 from fmi_facade.build import source_files
 from fmi_facade.variables import Var, VariableTable, vector
 
 READMES = fmu_docs.readme_tables()
-UPDATE = "python -m cosim.fmu_docs --update"
+UPDATE = "python -m cosim.engine.fmu_docs --update"
 TITLE = ("Control of Human-Induced Seismicity in Underground Reservoirs Governed by a "
          "Nonlinear 3D PDE-ODE System")
 
@@ -104,7 +104,7 @@ def test_readme_cites_the_paper_by_title_not_by_path(path):
 @pytest.mark.parametrize("folder", ["plant_fmu", "controller_fmu"])
 def test_readme_says_how_the_reference_is_regenerated(folder):
     text = (fmu_docs.ROOT / folder / "readme.md").read_text(encoding="utf-8")
-    assert "python -m cosim.reference --update" in text and "regression guard" in text
+    assert "python -m cosim.studies.reference --update" in text and "regression guard" in text
     assert "fmi_facade/native/cosim_fmi2.c" in text and "simulate_fmu" in text
 
 

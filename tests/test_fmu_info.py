@@ -10,8 +10,8 @@ from pathlib import Path
 
 import fmpy
 
-from cosim.fmu_info import Search, layer_search
-from cosim.fmus import fmu_identity
+from cosim.engine.fmu_info import Search, layer_search
+from cosim.engine.fmus import fmu_identity
 
 
 def info(*args):

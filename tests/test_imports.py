@@ -11,6 +11,12 @@ rules are on direct imports, one test each; a failure lists ``file:line`` and th
   numerics         every module of reservoir, plant_fmu and controller_fmu except the FMI
                    layer (NUMERICS_EXCEPTIONS) imports neither fmi_facade nor an FMI library
   fmi_facade       the shared FMI layer knows no particular FMU and no master
+  cosim/optimal    numerics on the plant model only
+  cosim's parts    engine imports no studies and no cli; results import no engine, studies or
+                   cli; scenarios import none of the other parts; studies import no cli; the
+                   shared modules at cosim/'s top (files, forked, ...) import no part; only
+                   the cli imports the cli
+and pyproject.toml lists every package folder, so that ``pip install .`` installs them all.
 """
 from __future__ import annotations
 
@@ -193,7 +199,7 @@ def test_fmi_facade_knows_no_particular_fmu_nor_the_master():
 
 def test_the_optimal_operation_numerics_import_no_fmi_code_and_no_master():
     """cosim/optimal is pure numerics on the plant model: no FMI library, no FMI layer,
-    and nothing of the master around it (the command, cosim/optimise.py, is the glue)."""
+    and nothing of the master around it (the command's glue is cosim/engine/optimise.py)."""
     optimal = [i for i in imports("cosim") if i.file.startswith("cosim/optimal/")]
     assert optimal, "no imports found in cosim/optimal"
     bad = [i for i in optimal if i.top in ("fmi_facade", "controller_fmu") + FMI_LIBRARIES
@@ -201,3 +207,84 @@ def test_the_optimal_operation_numerics_import_no_fmi_code_and_no_master():
            or i.module.startswith("plant_fmu") and i.module != "plant_fmu.model"]
     assert not bad, report("cosim/optimal may import numpy, scipy and plant_fmu.model only",
                            bad)
+
+
+# ----- the parts of cosim -----------------------------------------------------------------
+
+PARTS = ("engine", "scenarios", "results", "studies", "optimal", "cli")
+#: what each part must not import (besides itself); the shared top modules import no part
+PART_FORBIDS = {
+    "engine": ("studies", "cli"),
+    "results": ("engine", "studies", "cli"),
+    "scenarios": ("engine", "results", "studies", "cli", "optimal"),
+    "studies": ("cli",),
+    "optimal": ("engine", "scenarios", "results", "studies", "cli"),
+    "cli": (),  # the top: it may import every part
+    "": PARTS,  # cosim/files.py, forked.py, interrupt.py, messages.py, write_errors.py
+}
+
+
+def part_of_file(file: str) -> str | None:
+    """"engine" for cosim/engine/x.py, "" for a shared module at cosim/'s top, None for
+    cosim/__init__.py (the public API, which names the parts lazily)."""
+    parts = Path(file).parts
+    if parts[0] != "cosim" or file == "cosim/__init__.py":
+        return None
+    return parts[1] if len(parts) > 2 else ""
+
+
+def part_of_module(module: str) -> str | None:
+    names = module.split(".")
+    if names[0] != "cosim" or len(names) < 2:
+        return None
+    return names[1] if names[1] in PARTS else ""
+
+
+def test_cosim_is_made_of_the_parts_and_the_shared_modules():
+    folders = {f.parent.relative_to(ROOT / "cosim").as_posix() for f in python_files("cosim")}
+    assert {f.split("/")[0] for f in folders} == {"."} | set(PARTS), folders
+    top = {f.stem for f in (ROOT / "cosim").glob("*.py")} - {"__init__"}
+    assert top == {"files", "forked", "interrupt", "messages", "write_errors"}, top
+
+
+def test_the_parts_of_cosim_import_only_downwards():
+    bad = []
+    for i in imports("cosim"):
+        part = part_of_file(i.file)
+        if part is None:
+            continue
+        targets = {part_of_module(t) for t in i.targets()} - {None}
+        # "from cosim import x" names the part of x, not the package
+        if i.module == "cosim" and i.names:
+            targets = {part_of_module(f"cosim.{n}") for n in i.names}
+        if any(t in PART_FORBIDS[part] and t != part for t in targets):
+            bad.append(i)
+    assert not bad, report("a part of cosim imports one it must not (engine: no studies or "
+                           "cli; results: no engine; scenarios: no other part; shared "
+                           "modules: no part)", bad)
+
+
+def test_the_rules_of_the_parts_catch_an_upward_import():
+    i = Import("cosim/results/plots.py", 1, "cosim.engine.fmus", ("model_identifier",), True)
+    assert part_of_file(i.file) == "results" and part_of_module(i.module) == "engine"
+    assert "engine" in PART_FORBIDS["results"]
+    assert part_of_file("cosim/files.py") == "" and part_of_module("cosim.files") == ""
+
+
+def test_pyproject_lists_every_package_folder():
+    """setuptools installs the packages it is told: cosim.optimal was left out of the list
+    once, so `pip install .` gave a cosim whose optimal scenarios failed to import."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+                 ["packages"])
+    folders = {f.parent.relative_to(ROOT).as_posix().replace("/", ".")
+               for package in PACKAGES for f in python_files(package)}
+    assert folders <= listed, f"not in pyproject's packages: {sorted(folders - listed)}"
+
+
+def test_a_module_of_cosim_over_300_lines_says_why():
+    """The house rule of issue 28: a long module is split, or says at its top why not."""
+    long = [f.relative_to(ROOT).as_posix() for f in python_files("cosim")
+            if len(f.read_text(encoding="utf-8").splitlines()) > 300
+            and "# Over 300 lines, for a reason:" not in f.read_text(encoding="utf-8")]
+    assert not long, f"over 300 lines without a reason at the top: {long}"

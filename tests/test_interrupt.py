@@ -214,7 +214,7 @@ def _ends_at_once(proc, signum, waited: str) -> None:
 
 def test_a_signal_inside_an_fmi_call_still_waits_for_the_call_to_return(plant_fmu_path):
     """What the guard must keep deferring: the FMU's Python code under fmi2DoStep."""
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
     from cosim.interrupt import Interrupted, install
     inside = []
 
@@ -241,7 +241,7 @@ def test_a_signal_inside_an_fmi_call_still_waits_for_the_call_to_return(plant_fm
 
 _LONG_NATIVE_LEVEL = '''
 import hashlib, os, pathlib
-import cosim.convergence as convergence
+import cosim.studies.convergence as convergence
 
 
 def _one_long_native_call(scenario, level):
@@ -280,7 +280,10 @@ def test_a_signal_an_extension_turns_into_another_error_is_still_the_signal(monk
     extensions (scipy.spatial's, matplotlib's) whose init turns any exception into
     ImportError("initialization failed"); the command said "cosim: error: initialization
     failed" and exited 1."""
+    import importlib
+
     from cosim import cli
+    list_command = importlib.import_module("cosim.cli.list")  # `cosim list`'s module
 
     def importing_an_extension(args):
         try:
@@ -289,7 +292,7 @@ def test_a_signal_an_extension_turns_into_another_error_is_still_the_signal(monk
         except BaseException:
             raise ImportError("initialization failed") from None
         raise AssertionError("no signal came")
-    monkeypatch.setattr(cli, "cmd_list", importing_an_extension)
+    monkeypatch.setattr(list_command, "cmd_list", importing_an_extension)
     previous = signal.getsignal(signal.SIGINT)
     try:
         assert cli.main(["list"]) == 130

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from cosim import output_lock
+from cosim.engine import output_lock
 
 RUN = ["run", "--stop", "30d", "--no-plots", "--quiet", "--no-cache"]
 
@@ -69,11 +69,13 @@ def test_the_lock_is_the_processs_own_and_reentrant(tmp_path):
     again = output_lock.acquire(tmp_path / "." / "out")  # cosim run: --out, then the run
     assert again == first
     output_lock.release(again)
-    other = subprocess.run([sys.executable, "-c", "import sys; from cosim import output_lock; "
-                            "output_lock.GRACE_S = 0; output_lock.acquire(sys.argv[1])", str(out)],
+    other = subprocess.run([sys.executable, "-c", "import sys; from cosim.engine import "
+                            "output_lock; output_lock.GRACE_S = 0; "
+                            "output_lock.acquire(sys.argv[1])", str(out)],
                            capture_output=True, text=True)
     assert other.returncode == 1 and "another cosim command" in other.stderr
     output_lock.release(first)
-    assert subprocess.run([sys.executable, "-c", "import sys; from cosim import output_lock; "
-                           "output_lock.acquire(sys.argv[1])", str(out)]).returncode == 0
+    assert subprocess.run([sys.executable, "-c", "import sys; from cosim.engine import "
+                           "output_lock; output_lock.acquire(sys.argv[1])",
+                           str(out)]).returncode == 0
     assert sorted(os.listdir(out)) == []

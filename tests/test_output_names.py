@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
 
 BASE = """
 name = {name}
@@ -59,10 +60,10 @@ def test_a_plain_folder_name_is_kept_as_written(name, tmp_path):
 def test_a_name_from_python_is_checked_for_the_command_line_folder_too(tmp_path):
     from dataclasses import replace
 
-    from cosim.cli import _out
+    from cosim.cli.common import out_folder
     s = replace(load_scenario(_scenario(tmp_path, '"fine"')), name="../outside")
 
     class Args:
         out = None
     with pytest.raises(ScenarioError, match="name: must be a plain folder name"):
-        _out(Args, s, "-sweep")
+        out_folder(Args, s, "-sweep")

@@ -1,10 +1,10 @@
-"""The figures' decimation (cosim.plots.minmax): no more points than pixel columns, and
+"""The figures' decimation (cosim.results.plots.minmax): no more points than pixel columns, and
 every extreme of a chattering signal kept, where plain subsampling loses them."""
 from __future__ import annotations
 
 import numpy as np
 
-from cosim.plots import MAX_POINTS, minmax, run_ends, runs
+from cosim.results.plots import MAX_POINTS, minmax, run_ends, runs
 
 
 def chattering(n: int = 11324, seed: int = 0) -> np.ndarray:
@@ -56,7 +56,7 @@ def test_short_columns_are_drawn_as_they_are():
 
 
 def test_a_run_beyond_a_pressure_limit_is_stamped_not_physical_on_its_figures():
-    from cosim.plots import _pyplot, stamp_unphysical
+    from cosim.results.plots import _pyplot, stamp_unphysical
     crossed = {"scenario": "x", "physical": False, "u_min_MPa": -17.56, "u_lower_MPa": 0.0,
                "u_min_time_yr": 28.1, "area_below_max_percent": 31.6,
                "area_below_max_time_yr": 29.0, "area_below_max_km2": 200.0,

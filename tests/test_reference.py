@@ -1,10 +1,10 @@
-"""Each built FMU against its committed reference result (:mod:`cosim.reference`).
+"""Each built FMU against its committed reference result (:mod:`cosim.studies.reference`).
 
 A regression guard in the manner of the Modelica Reference-FMUs: the short experiment of
 each FMU is run through the FMU built for this session and compared with
 ``plant_fmu/ReservoirPlant_ref.csv`` and ``controller_fmu/SuperTwistingController_ref.csv``.
 A failure means the FMU now computes something else. If that is intended, regenerate the
-references with ``python -m cosim.reference --update`` and say why in the commit.
+references with ``python -m cosim.studies.reference --update`` and say why in the commit.
 
 Tolerance: |got - ref| <= rtol |ref| + atol with rtol = 1e-9 and, per column,
 atol = rtol * (the column's largest |value| over the run; for demand_residual, which is
@@ -23,11 +23,11 @@ import csv
 import numpy as np
 import pytest
 
-from cosim import reference
+from cosim.studies import reference
 
 FIXTURES = {"ReservoirPlant": "plant_fmu_path",
             "SuperTwistingController": "controller_fmu_path"}
-UPDATE = "python -m cosim.reference --update"
+UPDATE = "python -m cosim.studies.reference --update"
 
 
 @pytest.fixture(params=sorted(FIXTURES))
@@ -54,7 +54,7 @@ def test_reference_file_is_well_formed(model_and_fmu):
     with open(reference.experiment(model).csv, newline="") as f:
         header = next(csv.reader(f))
     assert names == header and names[0] == "time"
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
     with FmuInstance(path, "names") as inst:
         assert names[1:] == reference.output_names(inst)  # every output, nothing else
     steps = {"ReservoirPlant": (reference.PLANT_STEPS, reference.PLANT_STEP),

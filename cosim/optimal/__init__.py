@@ -2,7 +2,7 @@
 them, and the schedule that minimises them while the physical demand is met.
 
 Plain numpy/scipy on the plant's own matrices (no FMI); ``cosim optimise`` is the command
-(:mod:`cosim.optimise`). The modules, each with its equations:
+(:mod:`cosim.engine.optimise`). The modules, each with its equations:
 
   problem   the plant as an affine map Q -> u (backward Euler, diagonal in the
             generalised eigenvectors of K and M), and its adjoint

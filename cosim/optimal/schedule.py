@@ -24,6 +24,11 @@ Without well-rate limits z is free and L-BFGS minimises E over it. Limits:
     gradient in u), so no node or step has to be chosen in advance. The final schedule is
     checked at every node and step, and how far it is outside is reported, not hidden.
 """
+
+# Over 300 lines, for a reason: the block schedule, its box projection and the two
+# optimisers that use both (L-BFGS and the spectral projected gradient) with their shared
+# objective and time budget are one algorithm.
+
 from __future__ import annotations
 
 import time

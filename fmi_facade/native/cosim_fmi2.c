@@ -603,7 +603,7 @@ static void search_python(const char *resources, struct search *S, int every)
     }
 }
 
-/* Not an FMI function: the search of point 3 for `cosim info` (cosim/fmu_info.py), which
+/* Not an FMI function: the search of point 3 for `cosim info` (cosim/engine/fmu_info.py), which
  * loads this binary with ctypes and calls this with the FMU's extracted resources folder.
  * It runs what fmi2Instantiate runs outside a Python host (search_python) and starts no
  * Python in this process: each candidate is probed in a child process, as there, and one
@@ -1366,7 +1366,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
     return s;
 }
 
-/* What `cosim validate` looks for in this binary (cosim.fmus.stepping_path) */
+/* What `cosim validate` looks for in this binary (cosim.engine.fmus.stepping_path) */
 __attribute__((used)) static const char STEPPING_MARK[] = "cosim-stepping: C kernels";
 
 /* The step of item 5 at the top, when the slave's own do_step would take it the same way:

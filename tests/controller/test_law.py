@@ -291,7 +291,7 @@ def test_optimiser_matches_brute_force_on_a_small_problem():
 
 def test_a_search_kept_by_another_process_is_bitwise_the_search(monkeypatch, tmp_path):
     from controller_fmu import weights
-    from cosim.cache import SpinUpCache
+    from cosim.engine.cache import SpinUpCache
     pattern = scenario_pattern(2, 29)
     fresh = optimise_weights(B0, pattern, starts=3, seed=5)
     SpinUpCache(tmp_path).save_weights()  # what `cosim run` keeps for the next run

@@ -222,7 +222,7 @@ def tank_plant_fmu(folder: Path, regions, storage_per_area: float, p0: float,
 def pi_reference(setup, r_u: np.ndarray, D: np.ndarray):
     """The PI law on the pure plant from the scenario's spun-up state, fed the run's own
     references and demand (r_u (n+1, m_u), D (n+1,)): (Q (n+1, n_wells), y_u (n+1, m_u))."""
-    from cosim.spinup import spin_up_pure
+    from cosim.engine.spinup import spin_up_pure
     from plant_fmu.model import ReservoirModel
     spin = spin_up_pure(setup, baseline=False)
     model = ReservoirModel(setup.plant_params, setup.geometry)

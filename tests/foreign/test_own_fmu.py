@@ -1,4 +1,4 @@
-"""Your own FMU in the loop (cosim.foreign): a PI controller in C and the same law in a
+"""Your own FMU in the loop (cosim.engine.foreign): a PI controller in C and the same law in a
 pythonfmu FMU outside our stack, each closed loop with our plant through ``cosim run``
 and ``cosim.simulate()`` and equal to the numpy twin of the law on ReservoirModel; our
 controller against a plant that is not ours; and every port that does not fit refused
@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import closed_loop
-from cosim.cli import builtin_text
-from cosim.scenario import ScenarioError, load_scenario
-from cosim.table import Table
+from cosim.engine import closed_loop
+from cosim.cli.show import builtin_text
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
+from cosim.results.table import Table
 from reservoir.regions import output_regions
 
 from .fmus import c_pi_fmu, pi_reference, python_pi_fmu, tank_plant_fmu

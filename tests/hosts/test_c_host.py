@@ -13,7 +13,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim.fmu_instance import FmuInstance
+from cosim.engine.fmu_instance import FmuInstance
 
 HOST = Path(__file__).with_name("fmi2_host.c")
 TWO = Path(__file__).with_name("two_fmu_host.c")

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.simulation import simulate
-from cosim.scenario import load_scenario
-from cosim.ssp import PARAMETER_SET, write_ssp
+from cosim.engine.simulation import simulate
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.ssp import PARAMETER_SET, write_ssp
 
 VARIABLES = {"plant": ["y_u[1]", "y_u[5]", "u_mean", "events"],
              "controller": ["Q[1]", "Q[14]", "Q[29]", "sigma[1]", "demand_residual[1]"]}
@@ -109,7 +109,7 @@ def test_fmpy_reads_the_ssp(name, fmu_dir, tmp_path):
     the plant reads) are their own: the SSP failed on them after its spin-up."""
     from fmpy.ssp.ssd import read_ssd
 
-    from cosim.closed_loop import prepare
+    from cosim.engine.closed_loop import prepare
     s = load_scenario(name).with_options(duration=30 * 86400.0)
     write_ssp(s, tmp_path / "s.ssp", fmu_dir)
     ssd = read_ssd(str(tmp_path / "s.ssp"))

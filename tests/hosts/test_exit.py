@@ -54,7 +54,7 @@ def test_two_fmus_in_one_c_host_exit_using_no_freed_memory(plant_fmu_path, contr
 
 FMPY_HOST = textwrap.dedent("""
     import sys
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
     for i in range(3):  # each instance extracts and loads its own copy of the binary
         with FmuInstance(sys.argv[1], f"i{i}") as inst:
             inst.setup(0.0); inst.enter_initialization(); inst.exit_initialization()

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 
-from cosim.fmu_instance import FmuInstance
+from cosim.engine.fmu_instance import FmuInstance
 from plant_fmu.model import ReservoirModel
 
 

@@ -12,10 +12,10 @@ import time
 
 import pytest
 
-from cosim.checkpoint import CheckpointError
-from cosim.event_map import EventMap
-from cosim.folder import RESUME_KEYS, resume, run_into
-from cosim.observers import Observer
+from cosim.engine.checkpoint import CheckpointError
+from cosim.results.event_map import EventMap
+from cosim.engine.folder import RESUME_KEYS, resume, run_into
+from cosim.results.observers import Observer
 
 WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s", "wall_time_s")
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.simulation import simulate
+from cosim.engine.simulation import simulate
 from tests.columns import assert_columns_close
 
 
@@ -35,7 +35,7 @@ def test_fmu_master_equals_in_process_loop(short_scenario, fmu_dir, tmp_path, or
 
 def test_two_demand_rows_equal_in_process(fmu_dir, tmp_path, plant_fmu_path,
                                           controller_fmu_path):
-    from cosim.scenario import load_scenario
+    from cosim.scenarios.reader import load_scenario
     s = load_scenario("scenario-2").with_options(duration=180 * 86400.0, step=6 * 3600.0)
     s = replace(s, spin_up_step=60 * 86400.0, transient=30 * 86400.0)
     fmu = _run(s, fmu_dir, tmp_path / "fmu", "fmu")
@@ -51,8 +51,8 @@ def test_restored_spin_up_state_is_the_plant_state_at_t0(short_scenario, fmu_dir
     through the same spin-up to round-off (the FMU steps with its C kernel)."""
     from threadpoolctl import threadpool_limits
 
-    from cosim import closed_loop
-    from cosim.spinup import spin_up_fmu, spin_up_pure
+    from cosim.engine import closed_loop
+    from cosim.engine.spinup import spin_up_fmu, spin_up_pure
     summary, names, _, rows = _run(short_scenario, fmu_dir, tmp_path / "fmu", "fmu")
     setup = closed_loop.prepare(short_scenario)
     fmu = spin_up_fmu(plant_fmu_path, setup, baseline=False)

@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from cosim.folder import run_into
-from cosim.observers import Observer
+from cosim.engine.folder import run_into
+from cosim.results.observers import Observer
 
 RUN = ["run", "--stop", "1y", "--no-plots", "--quiet"]
 

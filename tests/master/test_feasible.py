@@ -10,8 +10,9 @@ import pytest
 
 import cosim
 from controller_fmu.configure import build_law
-from cosim import closed_loop
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.engine import closed_loop
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
 from reservoir.regions import output_regions
 
 FEASIBLE = ("scenario-1-feasible", "scenario-2-feasible")

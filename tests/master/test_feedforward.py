@@ -1,4 +1,4 @@
-"""Scenarios with a feedforward schedule ([feedforward], cosim.feedforward): the optimum
+"""Scenarios with a feedforward schedule ([feedforward], cosim.engine.feedforward): the optimum
 of `cosim optimise` replayed open loop through the plant FMU counts the optimiser's
 events; on the nominal plant the closed loop sees sigma = 0 and applies the schedule; on
 a wrong plant the FMUs equal the in-process loop and the demand rows stay exact."""
@@ -9,9 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.feedforward import schedule_of
-from cosim.scenario import ScenarioError, load_scenario
-from cosim.simulation import simulate
+from cosim.engine.feedforward import schedule_of
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.simulation import simulate
 from tests.columns import assert_columns_close
 
 DAY = 86400.0
@@ -81,8 +82,8 @@ def test_the_design_is_shared_and_computed_once(design):
 
 
 def test_a_schedule_from_a_cosim_optimise_folder_replays_the_same(design, fmu_dir, tmp_path):
-    from cosim.optimise import Operation
-    from cosim.table import Table
+    from cosim.engine.optimise import Operation
+    from cosim.results.table import Table
     Operation(design.summary, Table(["time"] + [f"Q[{j + 1}]" for j in range(29)],
                                     ["s"] + ["m3/s"] * 29,
                                     np.column_stack([DAY * np.arange(90), design.Q])),

@@ -1,4 +1,4 @@
-"""cosim run's figures drawn by a child forked before its loop (cosim.figure_workers):
+"""cosim run's figures drawn by a child forked before its loop (cosim.results.figure_workers):
 the same files as drawing them in the process, no child left behind, and a child that
 has gone replaced by the parent."""
 import os
@@ -7,7 +7,7 @@ import signal
 import pytest
 
 import cosim
-from cosim.figure_workers import FigureWorkers
+from cosim.results.figure_workers import FigureWorkers
 from cosim.forked import can_fork
 
 pytestmark = pytest.mark.skipif(not can_fork(), reason="fork on Linux only")

@@ -51,7 +51,7 @@ def test_an_interrupted_parent_stops_the_child_and_its_partial_file_goes(tmp_pat
 
 def test_without_a_process_to_spare_every_job_runs_here(monkeypatch, tmp_path):
     from cosim import forked
-    from cosim.observers import CsvObserver, RunInfo
+    from cosim.results.observers import CsvObserver, RunInfo
 
     def refused():
         raise BlockingIOError(11, "Resource temporarily unavailable")

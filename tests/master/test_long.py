@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim import closed_loop
-from cosim.convergence import mesh_convergence
-from cosim.reference import SCENARIO_RTOL, scenario_deviations
-from cosim.scenario import load_scenario
-from cosim.simulation import simulate
+from cosim.engine import closed_loop
+from cosim.studies.convergence import mesh_convergence
+from cosim.studies.reference import SCENARIO_RTOL, scenario_deviations
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.simulation import simulate
 from tests.columns import assert_columns_close
 
 pytestmark = pytest.mark.long

@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim import closed_loop
-from cosim.connections import Connection, WiringError
-from cosim.fmu_instance import FmuCallError, FmuInstance
-from cosim.master import Master
-from cosim.simulation import simulate
+from cosim.engine import closed_loop
+from cosim.engine.connections import Connection, WiringError
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.master import Master
+from cosim.engine.simulation import simulate
 from reservoir.units import SECONDS_PER_YEAR
 
 M_U, N_WELLS = 5, 29
@@ -88,7 +88,7 @@ def test_record_every_keeps_the_grid_and_the_last_point(short_scenario, fmu_dir,
 def test_observers_get_every_row_once_in_bounded_memory():
     """Rows reach step observers one by one and block observers in chunks of a fixed
     size: the buffer does not grow with the run, and no row is lost or repeated."""
-    from cosim.observers import Dispatch, Observer, RunInfo
+    from cosim.results.observers import Dispatch, Observer, RunInfo
 
     class Both(Observer):
         steps, blocks = [], []
@@ -114,7 +114,7 @@ def test_observers_get_every_row_once_in_bounded_memory():
 
 
 def test_state_observer_sees_every_row_before_its_state_call():
-    from cosim.observers import Dispatch, Observer, RunInfo
+    from cosim.results.observers import Dispatch, Observer, RunInfo
 
     class Saver(Observer):
         state_every = 7
@@ -138,10 +138,10 @@ def test_state_observer_sees_every_row_before_its_state_call():
 def test_a_failing_step_stops_the_run_and_leaves_no_results(short_scenario, fmu_dir, tmp_path):
     """A demand of 1e306 m3/s makes the plant's step non-finite: the plant refuses it
     (fmi2Error), the master raises with the FMU's reason, and no results file is left."""
-    from cosim.scenario import DemandRow
+    from cosim.scenarios.scenario import DemandRow
     s = replace(short_scenario, demand=(DemandRow("constant", value=1e306),),
                 pressure=replace(short_scenario.pressure, target="initial-mean"))
-    from cosim.folder import run_into
+    from cosim.engine.folder import run_into
     with pytest.raises(FmuCallError, match="non-finite"):
         run_into(s, tmp_path, fmu_dir)
     assert not (tmp_path / "results.csv").exists()
@@ -149,7 +149,7 @@ def test_a_failing_step_stops_the_run_and_leaves_no_results(short_scenario, fmu_
 
 
 def test_short_history_matches_the_pure_model(fmu_dir, tmp_path):
-    from cosim.scenario import load_scenario
+    from cosim.scenarios.reader import load_scenario
     from plant_fmu.model import ReservoirModel
     from plant_fmu.uncontrolled import run_history
     s = load_scenario("history").with_options(duration=3 * SECONDS_PER_YEAR, step=10 * 86400.0)

@@ -11,7 +11,7 @@ import pytest
 from fmpy import read_model_description
 
 import cosim
-from cosim.table import Table
+from cosim.results.table import Table
 
 STEPS = 5
 
@@ -108,7 +108,7 @@ def test_simulate_logs_the_calls_of_its_fmus(tmp_path, short_scenario, fmu_dir):
 
 
 def test_the_date_column_is_the_start_plus_the_time(tmp_path):
-    from cosim.dates import row_dates
+    from cosim.results.dates import row_dates
     start = dt.date(1991, 12, 1)
     daily = row_dates(start, 86400.0)(np.array([0.0, 86400.0, 31 * 86400.0]))
     assert list(daily) == ["1991-12-01", "1991-12-02", "1992-01-01"]

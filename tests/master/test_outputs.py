@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.outputs import recorded
-from cosim.scenario import ScenarioError, scenario_from_json
-from cosim.table import Table
+from cosim.results.outputs import recorded
+from cosim.scenarios.scenario import ScenarioError, scenario_from_json
+from cosim.results.table import Table
 
 COLUMNS = ["time", "plant.y_u[1]", "plant.y_u[12]", "controller.Q[1]", "controller.Q[10]",
            "controller.D[1]", "controller.D[2]", "controller.demand_residual[2]"]

@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.folder import run_into
+from cosim.engine.folder import run_into
 from tests.master.test_checkpoint import _interrupted_run, _summary, cli_env
 
 PLANT_SET = {"plant": {"compressibility": 0.9 * 5.7e-10}}
@@ -42,7 +42,7 @@ def _files(folder):
 
 def _meta(folder, **changes):
     """The checkpoint's meta; with ``changes``, written back in a valid container."""
-    from cosim import checkpoint
+    from cosim.engine import checkpoint
     from fmi_facade import state_blob
     path = folder / "checkpoint.bin"
     items = state_blob.decode(path.read_bytes(), checkpoint._KIND, checkpoint._DIGEST)
@@ -137,7 +137,7 @@ def test_a_received_folder_runs_on_the_users_own_fmus(runs, tmp_path, fmu_dir):
 
 def _with_run_id(run):
     if "run_id" in run:  # a consistent record, as a newer writer would leave it
-        from cosim.checkpoint import run_id
+        from cosim.engine.checkpoint import run_id
         run["run_id"] = run_id(run)
 
 
@@ -165,7 +165,7 @@ def test_the_fmus_identity_is_their_sources_not_the_interpreter(monkeypatch, fmu
     build fingerprint name the interpreter, its identity does not; its C layer's source
     is part of it."""
     import fmi_facade.build as build
-    from cosim.fmus import source_identity, sources_digest
+    from cosim.engine.fmus import source_identity, sources_digest
     from plant_fmu.build import PACKAGES
     here = (build.fingerprint(PACKAGES, "ReservoirPlant"), source_identity("ReservoirPlant"))
     monkeypatch.setattr(build, "interpreter_identity", lambda: "/elsewhere/venv/bin/python")

@@ -1,4 +1,4 @@
-"""results.csv written by a forked child (cosim.row_writer): the same bytes as formatting
+"""results.csv written by a forked child (cosim.results.row_writer): the same bytes as formatting
 in the process, the file's true length at a sync, a child's write error raised in the
 parent, and no child left behind."""
 import os
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from cosim.forked import can_fork
-from cosim.row_writer import ForkedWriter, InlineWriter
-from cosim.table import RESULT_DIGITS, Table
+from cosim.results.row_writer import ForkedWriter, InlineWriter
+from cosim.results.table import RESULT_DIGITS, Table
 
 pytestmark = pytest.mark.skipif(not can_fork(), reason="the writer forks on Linux only")
 

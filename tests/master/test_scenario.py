@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from cosim import closed_loop
-from cosim.scenario import ScenarioError, builtin_scenarios, load_scenario
+from cosim.engine import closed_loop
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.reader import builtin_scenarios, load_scenario
 
 GOOD = """
 name = "mine"

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim import signals
-from cosim.scenario import DemandRow, PressureReference
+from cosim.scenarios import signals
+from cosim.scenarios.scenario import DemandRow, PressureReference
 from reservoir.production import (
     RESERVOIR_M3_PER_SURFACE_M3,
     date_to_seconds,

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.cache import SpinUpCache
-from cosim.observers import Observer
-from cosim.result import Result
-from cosim.scenario import ScenarioError
-from cosim.table import rounded
+from cosim.engine.cache import SpinUpCache
+from cosim.results.observers import Observer
+from cosim.results.result import Result
+from cosim.scenarios.scenario import ScenarioError
+from cosim.results.table import rounded
 
 WALL = ("wall_time_loop_s", "wall_time_spin_up_s", "wall_time_steps_s", "wall_time_s")
 

@@ -8,10 +8,11 @@ import sys
 
 import pytest
 
-from cosim import closed_loop
-from cosim.cli import load, parser
-from cosim.scenario import ScenarioError
-from cosim.start_values import read_start_values, write_ssv
+from cosim.engine import closed_loop
+from cosim.cli import parser
+from cosim.cli.common import load
+from cosim.scenarios.scenario import ScenarioError
+from cosim.scenarios.start_values import read_start_values, write_ssv
 
 K1 = [0.02, 0.021, 0.022, 0.023, 0.024, 0.025]
 

@@ -12,11 +12,11 @@ YEAR = 365.25 * 86400.0
 def build(duration: float | None = None) -> SimpleNamespace:
     """Scenario 1 (feasible) from its spin-up (R = R*): the problem, the spin-up state, the
     plant model it was built from and the step. ``duration`` None: the scenario's 31 years."""
-    from cosim import signals
-    from cosim.closed_loop import prepare
+    from cosim.scenarios import signals
+    from cosim.engine.closed_loop import prepare
     from cosim.optimal.problem import problem_for
-    from cosim.scenario import load_scenario
-    from cosim.spinup import spin_up_pure
+    from cosim.scenarios.reader import load_scenario
+    from cosim.engine.spinup import spin_up_pure
     from plant_fmu.model import ReservoirModel
 
     s = load_scenario("scenario-1-feasible")

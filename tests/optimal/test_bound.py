@@ -8,8 +8,13 @@ import pytest
 import scipy.sparse as sp
 from scipy.optimize import linprog, minimize
 
-from cosim.optimal.bound import (demand_bound, linearised, mass_feasible, pressure_bound,
-                                 relaxed_events)
+from cosim.optimal.bound import (
+    demand_bound,
+    linearised,
+    mass_feasible,
+    pressure_bound,
+    relaxed_events,
+)
 from cosim.optimal.events import evaluate
 from cosim.optimal.schedule import optimise
 from tests.optimal.helpers import (daily_box_schedules, equal_split, random_schedule,

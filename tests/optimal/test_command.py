@@ -7,9 +7,9 @@ import json
 import numpy as np
 
 from cosim.cli import main
-from cosim.optimise import Operation, optimal_operation
-from cosim.scenario import load_scenario
-from cosim.table import Table
+from cosim.engine.optimise import Operation, optimal_operation
+from cosim.scenarios.reader import load_scenario
+from cosim.results.table import Table
 from tests.optimal.helpers import build
 from tests.test_cli import cosim
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.closed_loop import prepare
-from cosim.fmu_instance import FmuInstance
-from cosim.fmus import locate_fmus
+from cosim.engine.closed_loop import prepare
+from cosim.engine.fmu_instance import FmuInstance
+from cosim.engine.fmus import locate_fmus
 from cosim.optimal.events import evaluate
 from cosim.optimal.problem import problem_for
-from cosim.optimise import demand_of
-from cosim.scenario import load_scenario
-from cosim.spinup import _Baseline, plant_alone, run_plant_alone, spin_up_fmu, spin_up_pure
+from cosim.engine.optimise import demand_of
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.spinup import _Baseline, plant_alone, run_plant_alone, spin_up_fmu, spin_up_pure
 from plant_fmu.model import ReservoirModel
 
 

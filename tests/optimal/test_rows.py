@@ -48,10 +48,10 @@ def assert_meets_each_row(p, Q, q_max=None):
 def two():
     """scenario-2-feasible over 60 days from its spin-up, as ``cosim optimise`` builds it:
     the two-row problem, and the one-row problem of the same plant and total demand."""
-    from cosim.closed_loop import prepare
-    from cosim.optimise import demand_groups, demand_rows_of
-    from cosim.scenario import load_scenario
-    from cosim.spinup import spin_up_pure
+    from cosim.engine.closed_loop import prepare
+    from cosim.engine.optimise import demand_groups, demand_rows_of
+    from cosim.scenarios.reader import load_scenario
+    from cosim.engine.spinup import spin_up_pure
     from plant_fmu.model import ReservoirModel
     s = load_scenario("scenario-2-feasible").with_options(duration=60 * DAYS)
     setup = prepare(s)
@@ -281,14 +281,14 @@ def test_linearised_bound_is_below_random_two_row_schedules(two, optima):
 # ----- 5. cosim optimise: the rows it takes and those it refuses ------------------------------
 @pytest.fixture(scope="module")
 def scenario2():
-    from cosim.scenario import load_scenario
+    from cosim.scenarios.reader import load_scenario
     return load_scenario("scenario-2-feasible").with_options(duration=30 * DAYS)
 
 
 def refusal(scenario, q_max=None) -> str:
-    from cosim.closed_loop import prepare
-    from cosim.optimise import check_can_optimise
-    from cosim.scenario import ScenarioError
+    from cosim.engine.closed_loop import prepare
+    from cosim.engine.optimise import check_can_optimise
+    from cosim.scenarios.scenario import ScenarioError
     with pytest.raises(ScenarioError) as info:
         check_can_optimise(scenario, prepare(scenario), q_max)
     message = str(info.value)
@@ -303,8 +303,8 @@ def with_wells(scenario, *wells):
 
 
 def test_check_can_optimise_takes_disjoint_rows_that_cover_every_well(scenario2):
-    from cosim.closed_loop import prepare
-    from cosim.optimise import check_can_optimise
+    from cosim.engine.closed_loop import prepare
+    from cosim.engine.optimise import check_can_optimise
     check_can_optimise(scenario2, prepare(scenario2))
     check_can_optimise(scenario2, prepare(scenario2), Q_MAX)
 
@@ -328,7 +328,7 @@ def test_check_can_optimise_refuses_rows_it_cannot_take(scenario2):
 
 
 def test_optimal_operation_meets_each_row_and_reports_the_rows(scenario2):
-    from cosim.optimise import optimal_operation, report_lines
+    from cosim.engine.optimise import optimal_operation, report_lines
     s = scenario2
     op = optimal_operation(s, 0.5, BLOCK, True, 6.0)
     summary = op.summary
@@ -338,8 +338,8 @@ def test_optimal_operation_meets_each_row_and_reports_the_rows(scenario2):
     assert summary["replay_agreement_relative"] <= 1e-9
     assert summary["well_rate_max_m3_per_s"] <= 0.5 + 1e-12
     Q = op.schedule.columns(op.schedule.matching("Q"))
-    from cosim.closed_loop import prepare
-    from cosim.optimise import demand_rows_of
+    from cosim.engine.closed_loop import prepare
+    from cosim.engine.optimise import demand_rows_of
     D_rows = demand_rows_of(s, prepare(s))
     np.testing.assert_allclose(np.column_stack([Q[:, :14].sum(axis=1), Q[:, 14:].sum(axis=1)]),
                                D_rows, rtol=1e-12, atol=1e-12)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.event_map import FILE, EventMap
-from cosim.fmu_instance import FmuInstance
-from cosim.spinup import at_background
+from cosim.results.event_map import FILE, EventMap
+from cosim.engine.fmu_instance import FmuInstance
+from cosim.engine.spinup import at_background
 from fmi_facade import state_blob
 from plant_fmu.model import PlantState, ReservoirModel
 from reservoir.parameters import PlantParameters

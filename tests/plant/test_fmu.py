@@ -6,7 +6,7 @@ import pytest
 from fmpy.fmi2 import fmi2LastSuccessfulTime
 from fmpy.validation import validate_fmu
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 from plant_fmu.fmu import ReservoirPlant
 from plant_fmu.model import ReservoirModel
 from tests.columns import assert_columns_close

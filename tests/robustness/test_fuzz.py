@@ -39,7 +39,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 from plant_fmu.fmu import MAX_SUBSTEPS
 from reservoir.geometry import load_geometry
 from reservoir.units import SECONDS_PER_YEAR

@@ -12,11 +12,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 
 CYCLE = textwrap.dedent("""
     import json, resource, sys
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
     path, n = sys.argv[1], int(sys.argv[2])
 
     def started(name):
@@ -71,7 +71,7 @@ def test_instantiate_and_free_100_times_in_one_process(fmu, plant_fmu_path,
 SCRIPT_GLOBALS = textwrap.dedent("""
     import gc, sys
     import fmpy
-    from cosim.fmu_instance import FmuInstance
+    from cosim.engine.fmu_instance import FmuInstance
 
     def held_and_count(g):
         # references that objects hold to g; g's count less the argument and the name g

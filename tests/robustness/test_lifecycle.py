@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 
 STATES = ("instantiated", "initialization", "step", "terminated", "error")
 # FMI 2.0 section 4.2.4, co-simulation state machine (our "step" is stepComplete or

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.observers import Observer
-from cosim.scenario import load_scenario
-from cosim.simulation import run_closed_loop
+from cosim.results.observers import Observer
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.simulation import run_closed_loop
 
 pytestmark = pytest.mark.long
 

@@ -10,7 +10,7 @@ without wells keeps its 35 MPa.
 Three parts of the contract, each checked independently of the numbers in the tables:
 
 * the ranges admit every study the project ships, collected from the code that runs
-  them: every built-in scenario as :func:`cosim.closed_loop.prepare` hands it to the
+  them: every built-in scenario as :func:`cosim.engine.closed_loop.prepare` hands it to the
   master, the extremes of each scenario's sweep, the variants of
   benchmarks/design_choices.py, every refinement level PlantParameters accepts, the
   Q_max lists of ``cosim study rate-limit`` and ``frontier``, the W bounds of the W
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 from reservoir.geometry import DEFAULT_GEOMETRY
 from reservoir.parameters import PRESSURE_LIMIT_MAX, PlantParameters
 from tests.robustness.test_fuzz import _outline_area_m2
@@ -79,7 +79,7 @@ def test_every_parameter_declares_a_finite_range_around_its_start(instances, fmu
 def test_every_parameter_of_every_fmu_table_declares_its_range():
     """The signals FMU included (it has no parameters today), and every geometry's table,
     since all come from the same rows."""
-    from cosim.fmu_docs import readme_tables
+    from cosim.engine.fmu_docs import readme_tables
     for path, table in readme_tables().items():
         for v in table().rows:
             if v.causality == "parameter":
@@ -105,8 +105,8 @@ def _benchmark(name: str):
 
 
 def _prepared(label: str, scenario, studies: list) -> None:
-    from cosim.closed_loop import prepare
-    from cosim.scenario import ScenarioError
+    from cosim.engine.closed_loop import prepare
+    from cosim.scenarios.scenario import ScenarioError
     try:
         setup = prepare(scenario)
     except ScenarioError as exc:
@@ -129,15 +129,15 @@ def shipped_studies():
     """(label, plant parameters, controller parameters, geometry file) of every study the
     project ships, as the master would set them."""
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("cosim.closed_loop.optimise_weights", _quick_search)
+        patch.setattr("cosim.engine.closed_loop.optimise_weights", _quick_search)
         return _shipped_studies()
 
 
 def _shipped_studies() -> list:
-    from cosim.frontier import DEFAULT_LIMITS as FRONTIER_LIMITS
-    from cosim.scenario import builtin_scenarios, load_scenario
-    from cosim.study import DEFAULT_LIMITS as RATE_LIMITS
-    from cosim.sweep import sample_scenario
+    from cosim.studies.frontier import DEFAULT_LIMITS as FRONTIER_LIMITS
+    from cosim.scenarios.reader import builtin_scenarios, load_scenario
+    from cosim.studies.study import DEFAULT_LIMITS as RATE_LIMITS
+    from cosim.studies.sweep import sample_scenario
     from controller_fmu.weights import LOWER, UPPER
     studies: list = []
     for name in builtin_scenarios():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from cosim.fmu_instance import FmuCallError, FmuInstance
+from cosim.engine.fmu_instance import FmuCallError, FmuInstance
 
 
 @pytest.mark.parametrize("vr", [2**32 - 1, 2**31])

@@ -5,7 +5,7 @@ import subprocess
 import sys
 import tempfile
 
-from cosim import sweep
+from cosim.studies import sweep
 
 
 def test_a_task_removes_the_fmu_folders_of_workers_that_are_gone(tmp_path, monkeypatch):

@@ -8,8 +8,8 @@ from dataclasses import replace
 
 import pytest
 
-from cosim.scenario import load_scenario
-from cosim.simulation import simulate
+from cosim.scenarios.reader import load_scenario
+from cosim.engine.simulation import simulate
 
 # each runs a Dask cluster and the optimiser: ~40 s apiece on 2 cores
 pytestmark = pytest.mark.long
@@ -26,7 +26,7 @@ def short(name: str):
 
 
 def test_robustness_on_two_plants(fmu_dir, tmp_path):
-    from cosim.robustness import robustness_study
+    from cosim.studies.robustness import robustness_study
     st = robustness_study(short("scenario-1-optimal"), 2, 0, tmp_path, fmu_dir, own_optima=1,
                           bound_budget_s=2.0, optimum_budget_s=5.0, workers=2)
     assert json.loads((tmp_path / "robustness.json").read_text())["samples"] == 2
@@ -44,14 +44,14 @@ def test_robustness_on_two_plants(fmu_dir, tmp_path):
     first = st["plants"][0]
     assert first["own_optimum"]["events"] <= first["feedforward"]["events"] * (1 + 1e-6)
     # the closed loop of a sample is the scenario with the sample's plant
-    from cosim.sweep import factors, sample_scenario
+    from cosim.studies.sweep import factors, sample_scenario
     s = short("scenario-1-optimal")
     direct = simulate(sample_scenario(s, factors(s, 0, 1)), fmus=fmu_dir, record=False)
     assert st["plants"][1]["closed_loop"]["events"] == direct.summary["events"]
 
 
 def test_frontier_of_one_scenario(fmu_dir, tmp_path):
-    from cosim.frontier import frontier_markdown, frontier_study
+    from cosim.studies.frontier import frontier_markdown, frontier_study
     pairs = [(short("scenario-1-optimal"), short("scenario-1-feasible"))]
     st = frontier_study(pairs, (None, 10.0), tmp_path, fmu_dir, bound_budget_s=2.0,
                         workers=2)

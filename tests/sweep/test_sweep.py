@@ -7,8 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.scenario import load_scenario
-from cosim.sweep import SAMPLES, SweepError, factors, run_sample, sweep
+from cosim.scenarios.reader import load_scenario
+from cosim.studies.sweep import SAMPLES, SweepError, factors, run_sample, sweep
 
 
 @pytest.fixture(scope="module")

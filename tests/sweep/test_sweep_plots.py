@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from cosim import cli, plots
-from cosim.scenario import load_scenario
-from cosim.sweep import HEADER, METRICS, SAMPLES
+from cosim import cli
+from cosim.results import plots
+from cosim.scenarios.reader import load_scenario
+from cosim.studies.sweep import HEADER, METRICS, SAMPLES
 from reservoir.regions import output_regions
 
 
@@ -41,8 +42,8 @@ def test_plot_redraws_a_sweep_folder_with_named_axes(tmp_path, monkeypatch, caps
                              ax.get_legend()) for ax in fig.axes if ax.axison]
         return save(fig, path, layout)
     monkeypatch.setattr(plots, "_save", keep)
-    import cosim.sweep_plots
-    monkeypatch.setattr(cosim.sweep_plots, "_save", keep)
+    import cosim.studies.sweep_plots
+    monkeypatch.setattr(cosim.studies.sweep_plots, "_save", keep)
     assert cli.main(["plot", str(tmp_path / "sweep")]) == 0
     assert (tmp_path / "sweep" / "distributions.png").stat().st_size > 10_000
     hists = drawn["distributions"]
