@@ -10,7 +10,7 @@ from pathlib import Path
 
 import fmpy
 
-from cosim.engine.fmu_info import Search, layer_search
+from cosim.engine.fmu_info import Search, layer_search, variable_rows
 from cosim.engine.fmus import fmu_identity
 
 
@@ -42,6 +42,13 @@ def test_info_lists_the_matching_variables_as_declared(controller_fmu_path):
            f"{sys.executable} " in done.stdout
     picked = [line.split() for line in lines if line.endswith("<- picked")]
     assert len(picked) == 1 and picked[0][:3] == ["build", sys.executable, "ok"], picked
+
+
+def test_an_index_in_brackets_is_literal_as_in_outputs(controller_fmu_path):
+    # fnmatch alone read K1[1] as K1 and a class of "1": it matched K11, never K1[1]
+    description = fmpy.read_model_description(str(controller_fmu_path))
+    assert [r[0] for r in variable_rows(description, ["K1[1]"])] == ["K1[1]"]
+    assert [r[0] for r in variable_rows(description, ["K1[2]", "K1[1]"])] == ["K1[1]", "K1[2]"]
 
 
 def test_info_of_the_plant_by_name_without_the_probe(fmu_dir):

@@ -27,6 +27,8 @@ COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "min", "
 
 def variable_rows(description, patterns=()) -> list[tuple[str, ...]]:
     """One row of :data:`COLUMNS` per variable (those matching any of ``patterns``)."""
+    from ..results.outputs import literal_indices  # as --outputs: K1[1] names K1[1]
+    patterns = [literal_indices(p) for p in patterns]
     rows = []
     for v in description.modelVariables:
         if patterns and not any(fnmatch.fnmatchcase(v.name, p) for p in patterns):

@@ -4,8 +4,9 @@ Names or glob patterns, as fmpy's ``output=``: ``plant.y_u*``, ``controller.Q[1]
 index in brackets is literal, not a glob class).
 ``time`` is always recorded. Without patterns a run records every column but those of
 the demand rows it does not use (``controller.D[2]`` and ``controller.demand_residual[2]``
-of a one-row scenario, 0 throughout; ``--outputs '*'`` keeps them). The observers, the metrics among them, see every column whatever is
-recorded: only results.csv and the result's table are cut.
+of a one-row scenario, 0 throughout; ``--outputs '*'`` keeps them). The observers, the
+metrics among them, see every column whatever is recorded: only results.csv and the
+result's table are cut.
 """
 from __future__ import annotations
 
@@ -18,14 +19,14 @@ from reservoir.regions import N_R_MAX
 from ..scenarios.scenario import ScenarioError
 
 
-def _glob(pattern: str) -> str:
+def literal_indices(pattern: str) -> str:
     """``pattern`` with its indices literal: ``Q[1]`` names Q[1], not a class of "1"."""
     return re.sub(r"\[(\d+(?:,\d+)*)\]", r"[[]\1]", pattern)
 
 
 def recorded(columns: list[str], patterns, n_r: int) -> list[int] | None:
     """The indices of the recorded columns (None: all of them)."""
-    patterns = [_glob(p) for p in patterns]
+    patterns = [literal_indices(p) for p in patterns]
     if not patterns:
         unused = {f"controller.{v}[{r + 1}]" for r in range(n_r, N_R_MAX)
                   for v in ("D", "demand_residual")}
