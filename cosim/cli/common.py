@@ -127,8 +127,9 @@ def checked(scenario) -> None:
     else:
         setup = closed_loop.prepare(scenario)
         if scenario.kind == "closed-loop":
-            from ..engine.simulation import check_outputs
+            from ..engine.simulation import check_fmus_not_ours, check_outputs
             check_outputs(setup)
+            check_fmus_not_ours(setup)  # before ours are built: that takes seconds
 
 
 def needs_dask(command: str) -> None:

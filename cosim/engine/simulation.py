@@ -294,27 +294,36 @@ def check_outputs(setup) -> None:
         recorded(inprocess_columns(external, setup)[0], s.outputs, setup.n_r)
 
 
+def check_fmus_not_ours(setup) -> None:
+    """The ports of the FMUs a scenario names in place of ours
+    (:mod:`cosim.engine.foreign`), against their modelDescriptions: before any work, ours
+    built or not."""
+    s = setup.scenario
+    if not s.fmus:
+        return
+    from fmpy import read_model_description
+    descriptions = {}
+    for inst in foreign.INSTANCES:
+        if inst in s.fmus:
+            try:
+                descriptions[inst] = read_model_description(s.fmus[inst])
+            except Exception as exc:  # fmpy raises several kinds for a file no FMU
+                raise ScenarioError(f"{s.source}: fmus.{inst}: {s.fmus[inst]} is not an FMU "
+                                    f"({exc})") from None
+    foreign.check_ports(s, descriptions, setup.regions.m - 1, setup.regions.n, setup.n_r,
+                        closed_loop.feedforward_wells(setup))
+
+
 def _loop_fmus(setup, fmu_dir, build: bool) -> tuple[Path, Path]:
     """The plant's and the controller's FMU: ours (built when stale) unless the scenario
-    names another (:mod:`cosim.engine.foreign`, whose ports are checked here, before any work)."""
+    names another (whose ports are checked first)."""
     s = setup.scenario
+    check_fmus_not_ours(setup)
     mine = [n for n, inst in zip(CLOSED_LOOP, foreign.INSTANCES) if foreign.ours(s, inst)]
     located = dict(zip(mine, locate_fmus(fmu_dir, build, names=tuple(mine),
                                          geometry=s.geometry))) if mine else {}
     paths = [Path(s.fmus[inst]) if inst in s.fmus else located[name]
              for name, inst in zip(CLOSED_LOOP, foreign.INSTANCES)]
-    if s.fmus:
-        from fmpy import read_model_description
-        descriptions = {}
-        for inst, path in zip(foreign.INSTANCES, paths):
-            if inst in s.fmus:
-                try:
-                    descriptions[inst] = read_model_description(str(path))
-                except Exception as exc:  # fmpy raises several kinds for a file no FMU
-                    raise ScenarioError(f"{s.source}: fmus.{inst}: {path} is not an FMU "
-                                        f"({exc})") from None
-        foreign.check_ports(s, descriptions, setup.regions.m - 1, setup.regions.n, setup.n_r,
-                            closed_loop.feedforward_wells(setup))
     return paths[0], paths[1]
 
 
