@@ -20,6 +20,7 @@ def _cosim(*args, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
 
 
+@pytest.mark.long  # over 4 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_a_second_writer_is_refused_in_one_line(tmp_path, fmu_dir):
     out = tmp_path / "out"
     out.mkdir()

@@ -70,6 +70,7 @@ def run_cli(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.long  # over 5 s: runs in CI; pytest -m 'not long' stays under 3 min
 @pytest.mark.parametrize("which", ["c", "python"])
 def test_an_outside_controller_runs_the_loop_as_its_numpy_law(own, fmu_dir, which):
     folder = own["folder"]

@@ -77,6 +77,7 @@ def test_history_start_keeps_the_spun_up_rate_with_the_same_pressure():
     assert hist["plant.events"][0] > 100  # counted since 1963
 
 
+@pytest.mark.long  # over 4 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_fmus_built_per_geometry_equal_the_inprocess_loop(fmu_dir):
     s = _short("scenario-2-feasible", 60)
     plain = cosim.simulate(_short("scenario-2", 60), fmus=fmu_dir)  # another geometry first

@@ -118,6 +118,7 @@ def test_a_resume_of_files_that_do_not_belong_together_touches_nothing(
     assert _files(folder) == before  # nothing renamed, cut or written
 
 
+@pytest.mark.long  # over 4 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_a_received_folder_runs_on_the_users_own_fmus(runs, tmp_path, fmu_dir):
     """run.json names the sender's FMU folder, here one whose FMUs are not FMUs at all;
     the resume takes the run's FMUs from the user's folder and completes the run."""

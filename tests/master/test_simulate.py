@@ -149,6 +149,7 @@ def test_set_overrides_reach_the_plant_and_errors_name_them(short_scenario, fmu_
         cosim.simulate(short_scenario, engine="matlab")
 
 
+@pytest.mark.long  # over 4 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_the_readme_example_runs_in_a_fresh_interpreter(tmp_path):
     """The README's first Python lines, on a shortened run (the FMUs are built into the
     library's default folder, here the tests' private cache)."""

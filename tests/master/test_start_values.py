@@ -107,6 +107,7 @@ def test_the_user_guides_commands_run_and_agree(tmp_path, fmu_dir):
     assert s["overrides"] == {f"controller.K1[{i + 1}]": k for i, k in enumerate(K1)}
 
 
+@pytest.mark.long  # over 5 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_cosim_ssp_writes_start_values_that_run_back_as_the_same_run(tmp_path, fmu_dir):
     """As the user guide shows it: the SSV of a scenario with an override holds every
     parameter of both FMUs, and a run from it equals the run with the override."""

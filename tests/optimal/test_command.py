@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from cosim.cli import main
 from cosim.engine.optimise import Operation, optimal_operation
@@ -16,6 +17,7 @@ from tests.test_cli import cosim
 DAYS = 86400.0
 
 
+@pytest.mark.long  # over 5 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_optimise_prints_bound_optimum_and_gap_and_writes_a_replayable_schedule(tmp_path):
     out = tmp_path / "opt"
     r = cosim("optimise", "scenario-1-feasible", "--stop", "60d", "--q-max", "10",
@@ -57,6 +59,7 @@ def test_bad_options_are_refused_in_one_line_before_any_folder(tmp_path, capsys)
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.long  # over 5 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_a_cached_result_is_the_computed_one(tmp_path):
     scenario = load_scenario("scenario-1-feasible").with_options(duration=60 * DAYS)
     first = optimal_operation(scenario, None, 30, True, 5.0, tmp_path)

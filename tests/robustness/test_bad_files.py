@@ -59,6 +59,7 @@ def test_missing_fmu(tmp_path):
               "empty/ReservoirPlant.fmu: no such FMU")
 
 
+@pytest.mark.long  # over 5 s: runs in CI; pytest -m 'not long' stays under 3 min
 def test_fmus_built_for_another_geometry(tmp_path, plant_fmu_path, controller_fmu_path):
     fmus = tmp_path / "fmus"
     fmus.mkdir()
