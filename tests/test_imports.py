@@ -288,3 +288,18 @@ def test_a_module_of_cosim_over_300_lines_says_why():
             if len(f.read_text(encoding="utf-8").splitlines()) > 300
             and "# Over 300 lines, for a reason:" not in f.read_text(encoding="utf-8")]
     assert not long, f"over 300 lines without a reason at the top: {long}"
+
+
+def test_every_package_folder_has_its_init_and_git_ignores_none_of_our_files():
+    """.gitignore's results/ (cosim run's default folder) once matched cosim/results/ too:
+    git left out its new __init__.py, and the folder was a namespace package."""
+    import shutil
+    import subprocess
+    files = [f for package in PACKAGES for f in python_files(package)]
+    folders = {f.parent for f in files}
+    assert not [d for d in folders if not (d / "__init__.py").is_file()], "no __init__.py"
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        return  # not a checkout (an unpacked sdist): nothing for git to ignore
+    ignored = subprocess.run(["git", "check-ignore", "--no-index", *map(str, files)], cwd=ROOT,
+                             capture_output=True, text=True).stdout.split()
+    assert not ignored, f"ignored by .gitignore: {ignored}"
