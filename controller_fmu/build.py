@@ -26,14 +26,18 @@ def build_controller_fmu(out_dir: str | Path, force: bool = False, geometry=None
     regions, raw, identifier = output_regions(), None, MODEL_IDENTIFIER
     if geometry is not None and output_regions(str(geometry)).digest != regions.digest:
         regions, raw = output_regions(str(geometry)), Path(geometry).read_bytes()
-        identifier = f"{MODEL_IDENTIFIER}_{regions.digest[:8]}"  # cosim.engine.fmus: model_identifier
+        identifier = f"{MODEL_IDENTIFIER}_{regions.digest[:8]}"  # as cosim's model_identifier
 
     def table():
         from .table import controller_table  # needs the geometry: import only to build
         return controller_table(regions)
 
     def computed():
+        from reservoir.fem import built_discretization  # the regions' level 0
+        from reservoir.geometry import DEFAULT_GEOMETRY, load_geometry
+
         from .table import shipped_weights
-        return shipped_weights(regions)
+        return {**shipped_weights(regions),
+                **built_discretization(load_geometry(geometry or DEFAULT_GEOMETRY))}
     return build_if_stale("controller_fmu.fmu", identifier, table, DESCRIPTION,
                           PACKAGES, out_dir, force, regions.digest, raw, computed)

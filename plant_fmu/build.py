@@ -7,6 +7,7 @@ import fmi_facade
 import plant_fmu
 import reservoir
 from fmi_facade.build import build_if_stale
+from reservoir.fem import built_discretization
 
 from . import fmu as plant_facade
 
@@ -22,4 +23,5 @@ def build_plant_fmu(out_dir: str | Path, force: bool = False, geometry=None) -> 
         cls = cls.for_geometry(raw)
         identifier = f"{identifier}_{cls.DIGEST[:8]}"  # cosim.engine.fmus.model_identifier
     return build_if_stale("plant_fmu.fmu", identifier, lambda: cls.TABLE,
-                          cls.description, PACKAGES, out_dir, force, cls.DIGEST, raw)
+                          cls.description, PACKAGES, out_dir, force, cls.DIGEST, raw,
+                          lambda: built_discretization(cls.GEOMETRY))

@@ -118,7 +118,7 @@ class ReservoirModel:
         if params.density_width_scale != 1.0:
             d = geometry.density
             density = replace(d, width_km=d.width_km * params.density_width_scale)(
-                self.disc.mesh.mesh.p.T / 1e3)
+                self.disc.mesh.p.T / 1e3)
         self.gamma1 = params.gamma1_max * density
         # The outputs are two products a step: one with u, one with R. Rows on u: y_u
         # (w_i . u), then u_mean. Rows on R: R_mean, each region's share of it
@@ -142,7 +142,7 @@ class ReservoirModel:
         self._of_events = self._of_R[:-1]
         self._substeps: dict[float, tuple[int, float]] = {}
         self.m_u = geometry.n_pressure_regions
-        mesh = self.disc.mesh.mesh
+        mesh = self.disc.mesh
         self._triangles = mesh.t  # (3, T) node indices, for the areas below / above limits
         (x1, x2, x3), (y1, y2, y3) = mesh.p[:, mesh.t]
         self._triangle_area = 0.5 * np.abs((x2 - x1) * (y3 - y1) - (x3 - x1) * (y2 - y1))

@@ -15,10 +15,9 @@ and comparable across a convergence study:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
-from scipy.spatial import Delaunay
-from skfem import MeshTri
 
 from .geometry import Geometry, GeometryError, points_in_polygon
 
@@ -45,6 +44,7 @@ def _distance_to_outline(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
 
 
 def _triangulate(points: np.ndarray, outline: np.ndarray) -> np.ndarray:
+    from scipy.spatial import Delaunay  # here: a stored discretisation needs no mesh built
     t = Delaunay(points).simplices
     keep = points_in_polygon(points[t].mean(axis=1), outline)
     t = t[keep]
@@ -98,22 +98,31 @@ class ReservoirMesh:
 
     Attributes
     ----------
-    mesh : skfem.MeshTri, coordinates in metres.
+    p : (2, N) node coordinates [m].
+    t : (3, T) node indices of each triangle.
     element_region : (T,) int, 0..m_u-1 for the pressure regions, m_u for the
         seismicity region, m_u + 1 for the free remainder (an explicit seismicity region
         only).
     well_support : list of (T,) bool masks, the triangles of V_i*.
+    mesh : the skfem.MeshTri of p and t, made on first use (a stored discretisation,
+        :func:`reservoir.fem.discretization`, is read without scikit-fem).
     """
 
-    mesh: MeshTri
+    p: np.ndarray
+    t: np.ndarray
     level: int
     n_base_elements: int
     element_region: np.ndarray
     well_support: tuple[np.ndarray, ...]
 
+    @cached_property
+    def mesh(self):
+        from skfem import MeshTri
+        return MeshTri(self.p, self.t)
+
     @property
     def n_elements(self) -> int:
-        return self.mesh.t.shape[1]
+        return self.t.shape[1]
 
 
 def build_mesh(geometry: Geometry, level: int = 0) -> ReservoirMesh:
@@ -152,15 +161,18 @@ def build_mesh(geometry: Geometry, level: int = 0) -> ReservoirMesh:
                                 f"inside the region that holds the well; move the well away from "
                                 f"the region boundary (paper, Assumption 4: V_i* inside V_k)")
 
+    from skfem import MeshTri
     mesh = MeshTri(p0.T * 1e3, t0.T)  # km -> m
     if level:
         mesh = mesh.refined(level)
     parent = np.arange(mesh.t.shape[1]) % n0
-    return ReservoirMesh(
-        mesh=mesh, level=int(level), n_base_elements=n0,
+    built = ReservoirMesh(
+        p=mesh.p, t=mesh.t, level=int(level), n_base_elements=n0,
         element_region=base_region[parent],
         well_support=tuple(parent == e for e in base_support),
     )
+    built.__dict__["mesh"] = mesh  # the cached_property's slot: the mesh just made
+    return built
 
 
 def _containing_triangle(p: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:

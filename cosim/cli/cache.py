@@ -10,7 +10,8 @@ def cmd_cache(args) -> int:
 
     from ..engine.cache import default_cache_dir
     from ..engine.feedforward import optimal_cache_dir
-    folders = {"spin-up": default_cache_dir(), "optimal": optimal_cache_dir()}
+    folders = {"spin-up": default_cache_dir(), "optimal": optimal_cache_dir(),
+               "discretization": default_cache_dir().parent / "discretization"}
     total_n = total_bytes = 0
     for kind, folder in folders.items():
         entries = sorted(folder.iterdir()) if folder.is_dir() else []

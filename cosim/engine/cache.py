@@ -12,7 +12,8 @@ A hit returns bitwise what a fresh spin-up would (a test asserts it): the state 
 FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
 
 ``cosim.simulate(..., cache=SpinUpCache(folder))``; the command line uses a folder in
-the user's cache directory (``--no-cache`` turns it off). Files are written atomically
+the user's cache directory (``--no-cache`` turns it off). A cache also keeps the mesh's
+matrices of each geometry in ``../discretization`` (:func:`reservoir.fem.use_store`). Files are written atomically
 (``.partial`` then rename); an unreadable entry is a miss, never an error, and a folder
 that cannot be written keeps nothing, never fails the run: :attr:`SpinUpCache.failure`
 says why, for the caller to report (the command line prints one warning line).
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from fmi_facade import state_blob
+from reservoir import fem
 from plant_fmu.model import PlantState
 
 from ..files import atomic_write
@@ -66,6 +68,9 @@ class SpinUpCache:
     def __init__(self, folder: Path):
         self.folder = Path(folder)
         self.hits = self.misses = 0
+        # the mesh's matrices too, beside it: the master's regions then need no scikit-fem
+        # (the FMUs carry their own, reservoir.fem.built_discretization)
+        fem.use_store(self.folder.parent / "discretization")
         #: why the last write failed ("folder: reason"); None while every write worked
         self.failure: str | None = None
 

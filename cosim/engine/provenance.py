@@ -11,14 +11,13 @@ def provenance(s: Scenario) -> dict:
     import fmpy
     import numpy
     import scipy
-    import skfem
     versions = {"numpy": numpy.__version__, "scipy": scipy.__version__,
-                "scikit-fem": getattr(skfem, "__version__", None),
                 "fmpy": fmpy.__version__}
     # the installed distributions' metadata (6 ms each here): pythonfmu is not imported
-    # by a run, and this package has no __version__ of its own
+    # by a run, scikit-fem only where a mesh is assembled (reservoir.fem), and this
+    # package has no __version__ of its own
     from importlib.metadata import PackageNotFoundError, version
-    for package in ("induced-seismicity-cosim", "pythonfmu"):
+    for package in ("scikit-fem", "induced-seismicity-cosim", "pythonfmu"):
         try:
             versions[package] = version(package)
         except PackageNotFoundError:

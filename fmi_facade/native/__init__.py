@@ -33,6 +33,11 @@ OPTIMISE = ("-O3", "-ffp-contract=off")
 #: what the FMU's code imports that the FMU does not ship (pythonfmu's run-time part is
 #: shipped, under the FMU's private package name: fmi_facade.private_names)
 MODULES = ("numpy", "scipy", "skfem")
+#: what fmi2Instantiate imports in the interpreter it runs on: not skfem, which the FMU's
+#: code imports only to assemble a mesh the FMU does not carry (its build stores the
+#: default level, reservoir.fem.built_discretization); importing it cost every
+#: instantiation 40 ms
+HOST_MODULES = ("numpy", "scipy")
 CONFIG = "python.txt"
 
 
@@ -66,6 +71,7 @@ def add_layer(folder: Path, identifier: str, guid: str, fingerprint: str,
     cmd = [cc, "-shared", "-fPIC", *OPTIMISE, "-Wall", "-Wno-unused-parameter", "-Wno-format-truncation",
            "-fvisibility=hidden", "-pthread", "-o", str(out), *map(str, SOURCES), f"-I{include}",
            f'-DCOSIM_IDENTIFIER="{identifier}"', f'-DCOSIM_MODULES="{" ".join(modules)}"',
+           f'-DCOSIM_HOST_MODULES="{" ".join(m for m in modules if m in HOST_MODULES)}"',
            f'-DCOSIM_GUID="{guid}"', f'-DCOSIM_FINGERPRINT="{fingerprint}"', "-ldl", "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode < 0:  # killed (a Ctrl-C reaches the compiler too): not "no compiler"

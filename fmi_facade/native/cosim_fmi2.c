@@ -51,8 +51,11 @@
  * dlsym once an interpreter is chosen, so that it loads in any host.
  *
  * Compile-time definitions: COSIM_IDENTIFIER (the model identifier), COSIM_GUID (the
- * modelDescription's guid), COSIM_FINGERPRINT (the build's resources/fingerprint.txt) and
- * COSIM_MODULES (space-separated module names the FMU's code imports).
+ * modelDescription's guid), COSIM_FINGERPRINT (the build's resources/fingerprint.txt),
+ * COSIM_MODULES (space-separated module names the FMU's code imports: a candidate
+ * interpreter must import them all) and COSIM_HOST_MODULES (those fmi2Instantiate imports
+ * in the interpreter it runs on, to refuse one that lacks them in one line; COSIM_MODULES
+ * if not defined).
  */
 #define _GNU_SOURCE
 #include <Python.h>
@@ -77,6 +80,9 @@
 #if !defined(COSIM_IDENTIFIER) || !defined(COSIM_MODULES) || !defined(COSIM_GUID) || \
     !defined(COSIM_FINGERPRINT)
 #error "define COSIM_IDENTIFIER, COSIM_GUID, COSIM_FINGERPRINT and COSIM_MODULES"
+#endif
+#ifndef COSIM_HOST_MODULES
+#define COSIM_HOST_MODULES COSIM_MODULES
 #endif
 
 extern char **environ;
@@ -495,7 +501,7 @@ static void python_error(char *text, size_t size)
 /* With the GIL: 0 if every module imports, else -1 and the first failure in `why`. */
 static int modules_import(char *why, size_t size)
 {
-    char names[] = COSIM_MODULES, *save = NULL;
+    char names[] = COSIM_HOST_MODULES, *save = NULL;
     for (char *m = strtok_r(names, " ", &save); m; m = strtok_r(NULL, " ", &save)) {
         PyObject *module = p_PyImport_ImportModule(m);
         if (!module) {
