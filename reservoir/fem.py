@@ -94,15 +94,15 @@ def discretization(geometry: Geometry, level: int = 0) -> Discretization:
     """:func:`discretize`, once per geometry (by identity: :func:`load_geometry` gives one
     object per file content) and level, shared by the plant, the regions and the master;
     read from a stored file where there is one (see the module's docstring)."""
-    for path in (BUILT / built_name(geometry, level),
-                 *([_store / _cached_name(geometry, level)] if _store else [])):
+    cached = _store / _cached_name(geometry, level) if _store else None
+    for path in (BUILT / built_name(geometry, level), *([cached] if cached else [])):
         stored = read_discretization(path, geometry)
         if stored is not None:
             return stored
     computed = discretize(geometry, level)
-    if _store:
+    if cached:
         try:
-            write_discretization(_store / _cached_name(geometry, level), computed, geometry)
+            write_discretization(cached, computed, geometry)
         except OSError:  # a store that cannot be kept is slower, not wrong
             pass
     return computed
@@ -139,7 +139,9 @@ def _cached_name(geometry: Geometry, level: int) -> str:
     return f"discretization-{geometry.digest[:16]}-L{int(level)}-{digest.hexdigest()[:16]}.npz"
 
 
-def _arrays(d: Discretization, geometry: Geometry) -> dict[str, np.ndarray]:
+def _npz(d: Discretization, geometry: Geometry) -> bytes:
+    """The stored file: every array of ``d`` as it is, with what it was computed for."""
+    import io
     out = {"format": np.array(_FORMAT), "geometry": np.array(geometry.digest),
            "level": np.array(d.mesh.level), "n_base_elements": np.array(d.mesh.n_base_elements),
            "p": d.mesh.p, "t": d.mesh.t, "element_region": d.mesh.element_region,
@@ -149,15 +151,16 @@ def _arrays(d: Discretization, geometry: Geometry) -> dict[str, np.ndarray]:
            "well_region": d.well_region}
     for name, matrix in (("M", d.M), ("K", d.K)):
         out.update({f"{name}_{part}": np.asarray(getattr(matrix, part)) for part in _CSR})
-    return out
+    buffer = io.BytesIO()
+    np.savez(buffer, **out)
+    return buffer.getvalue()
 
 
 def write_discretization(path: Path, d: Discretization, geometry: Geometry) -> None:
     """``d`` as a file that :func:`read_discretization` gives back to the bit."""
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
-    with open(partial, "wb") as f:
-        np.savez(f, **_arrays(d, geometry))
+    partial.write_bytes(_npz(d, geometry))
     os.replace(partial, path)  # whole or absent, for a reader in another process
 
 
@@ -165,11 +168,8 @@ def built_discretization(geometry: Geometry) -> dict[str, bytes]:
     """What an FMU's build ships for :func:`discretization` to read: ``geometry``'s level
     0 (the plant's default refinement; the controller's regions), {path in the package:
     bytes}."""
-    import io
-    buffer = io.BytesIO()
-    np.savez(buffer, **_arrays(discretization(geometry, 0), geometry))
     return {f"reservoir/{BUILT.relative_to(Path(__file__).parent).as_posix()}/"
-            f"{built_name(geometry, 0)}": buffer.getvalue()}
+            f"{built_name(geometry, 0)}": _npz(discretization(geometry, 0), geometry)}
 
 
 def read_discretization(path: Path, geometry: Geometry) -> Discretization | None:

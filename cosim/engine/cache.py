@@ -13,10 +13,11 @@ FMU's own serialised bytes, the numbers are float64 or their exact JSON repr.
 
 ``cosim.simulate(..., cache=SpinUpCache(folder))``; the command line uses a folder in
 the user's cache directory (``--no-cache`` turns it off). A cache also keeps the mesh's
-matrices of each geometry in ``../discretization`` (:func:`reservoir.fem.use_store`). Files are written atomically
-(``.partial`` then rename); an unreadable entry is a miss, never an error, and a folder
-that cannot be written keeps nothing, never fails the run: :attr:`SpinUpCache.failure`
-says why, for the caller to report (the command line prints one warning line).
+matrices of each geometry in ``../discretization`` (:func:`reservoir.fem.use_store`).
+Files are written atomically (``.partial`` then rename); an unreadable entry is a miss,
+never an error, and a folder that cannot be written keeps nothing, never fails the run:
+:attr:`SpinUpCache.failure` says why, for the caller to report (the command line prints
+one warning line).
 """
 from __future__ import annotations
 

@@ -179,10 +179,7 @@ class Master:
     def initialize(self, t0: float, stop: float, parameters: dict[str, dict[str, float]],
                    external0: np.ndarray, states: dict[str, bytes] | None = None) -> None:
         states = states or {}
-        for inst in self.instances.values():
-            inst.setup(t0, stop)
-        for name, inst in self.instances.items():
-            inst.set(parameters.get(name, {}))
+        self._setup(t0, stop, parameters)
         for inst in self.instances.values():
             inst.enter_initialization()
         for name, blob in states.items():
@@ -203,14 +200,18 @@ class Master:
     def restore(self, t0: float, stop: float, parameters: dict[str, dict[str, float]],
                 states: dict[str, bytes]) -> None:
         """Start every instance from a checkpoint: initialise, then fmi2SetFMUstate."""
-        for inst in self.instances.values():
-            inst.setup(t0, stop)
-        for name, inst in self.instances.items():
-            inst.set(parameters.get(name, {}))
+        self._setup(t0, stop, parameters)
         for inst in self.instances.values():
             inst.enter_initialization()
             inst.exit_initialization()
         self.import_state(states)
+
+    def _setup(self, t0: float, stop: float, parameters: dict[str, dict[str, float]]) -> None:
+        """fmi2SetupExperiment on every instance, then its parameters (FMI 2.0's order)."""
+        for inst in self.instances.values():
+            inst.setup(t0, stop)
+        for name, inst in self.instances.items():
+            inst.set(parameters.get(name, {}))
 
     def export_state(self) -> dict[str, bytes]:
         """Every instance's state, serialised (fmi2GetFMUstate + fmi2SerializeFMUstate)."""

@@ -20,7 +20,6 @@ rebuilt only to draw it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -47,12 +46,14 @@ class EventMap:
     @property
     def geometry(self):
         """The geometry the map was run on (:class:`reservoir.geometry.Geometry`)."""
-        return _geometry(self.geometry_raw)
+        from reservoir.geometry import parse_geometry  # kept by content: read once
+        return parse_geometry(self.geometry_raw)
 
     @property
     def mesh(self):
         """The discretisation the nodes belong to (:class:`reservoir.fem.Discretization`)."""
-        disc = _discretization(self.geometry_raw, self.refinement)
+        from reservoir.fem import discretization  # kept, and read from a stored one
+        disc = discretization(self.geometry, self.refinement)
         if disc.n_nodes != len(self.node_events):
             raise EventMapError(f"the map has {len(self.node_events)} nodes, its mesh "
                                 f"(refinement {self.refinement}) {disc.n_nodes}")
@@ -97,18 +98,6 @@ class EventMap:
         if node_events.ndim != 1 or window.shape != (2,):
             raise EventMapError(f"{path}: not an event map (arrays of the wrong shape)")
         return cls(node_events.astype(float), raw, level, float(window[0]), float(window[1]))
-
-
-@lru_cache(maxsize=4)
-def _geometry(raw: bytes):
-    from reservoir.geometry import parse_geometry
-    return parse_geometry(raw)
-
-
-@lru_cache(maxsize=4)
-def _discretization(raw: bytes, level: int):
-    from reservoir.fem import discretize
-    return discretize(_geometry(raw), level)
 
 
 def geometry_bytes(geometry) -> bytes:
