@@ -26,7 +26,7 @@ _EXPORTS = {
     "CsvObserver": ("results.observers", "CsvObserver"),
     "ProgressObserver": ("results.observers", "ProgressObserver"),
     "SpinUpCache": ("engine.cache", "SpinUpCache"),
-    "load_scenario": ("scenarios.scenario", "load_scenario"),
+    "load_scenario": ("scenarios.reader", "load_scenario"),
 }
 __all__ = list(_EXPORTS)
 

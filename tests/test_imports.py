@@ -303,3 +303,17 @@ def test_every_package_folder_has_its_init_and_git_ignores_none_of_our_files():
     ignored = subprocess.run(["git", "check-ignore", "--no-index", *map(str, files)], cwd=ROOT,
                              capture_output=True, text=True).stdout.split()
     assert not ignored, f"ignored by .gitignore: {ignored}"
+
+
+def test_every_name_cosim_exports_resolves():
+    """``cosim.<name>`` for each of ``cosim.__all__``: the lazy table names a module and an
+    attribute that exist (the move into sub-packages left ``load_scenario`` pointing at a
+    module that does not define it, and only ``cosim.load_scenario`` noticed)."""
+    import importlib
+
+    import cosim
+    for name in cosim.__all__:
+        module, attr = cosim._EXPORTS[name]
+        assert hasattr(importlib.import_module(f"cosim.{module}"), attr), name
+        assert getattr(cosim, name) is getattr(importlib.import_module(f"cosim.{module}"),
+                                               attr)
