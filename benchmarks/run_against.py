@@ -6,7 +6,9 @@ runs taken side by side compare.
 
 ``--sweep`` times ``cosim sweep scenario-1 --samples 8 --workers 2`` into a new folder
 each time instead (the issue's sweep figure), and prints apart Dask's fixed start-up: a
-LocalCluster of 2 single-threaded worker processes, a Client on it and their closing.
+LocalCluster of 2 single-threaded worker processes, a Client on it and their closing
+(what a local sweep paid before its workers were forked, cosim.studies.pool, and still
+pays where the system cannot fork).
 
 The other commit is checked out in a temporary git worktree and run from there (its own
 code first on the path, its own FMUs, built once before the timing); both runs use the

@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import struct
 import sys
 from typing import Callable
 
@@ -123,6 +124,25 @@ def answered(job: Callable[[], object]) -> bytes:
         return pickle.dumps((True, job()))
     except Exception as exc:
         return pickle.dumps((False, f"{type(exc).__name__}: {exc}"))
+
+
+_LENGTH = struct.Struct("<q")
+
+
+def send(pipe, payload: bytes) -> None:
+    """``payload`` on a pipe (a binary file), with its length before it."""
+    pipe.write(_LENGTH.pack(len(payload)) + payload)
+    pipe.flush()
+
+
+def receive(pipe) -> bytes | None:
+    """What :func:`send` sent, or None when the pipe ended first (its writer has gone)."""
+    head = pipe.read(_LENGTH.size)
+    if len(head) < _LENGTH.size:
+        return None
+    n = _LENGTH.unpack(head)[0]
+    data = pipe.read(n)
+    return data if len(data) == n else None
 
 
 def answer_value(data: bytes, ended: str) -> object:

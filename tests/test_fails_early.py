@@ -26,8 +26,23 @@ def _main(capsys, *argv):
     return code, capsys.readouterr().err.strip()
 
 
-def test_report_without_dask_is_refused_before_any_work(monkeypatch, capsys, tmp_path):
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--samples", "2", "--scheduler", "tcp://127.0.0.1:1"],
+    ["study", "robustness", "--scheduler", "tcp://127.0.0.1:1"],
+])
+def test_a_scheduler_without_dask_is_refused_before_any_work(argv, monkeypatch, capsys,
+                                                            tmp_path):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed: ImportError
+    code, err = _main(capsys, *argv, "--out", str(tmp_path / "out"))
+    assert code == 1 and f"cosim {' '.join(argv[:2 if argv[0] == 'study' else 1])} needs " \
+        "dask.distributed" in err and "[sweep]" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_report_without_dask_is_refused_only_where_it_cannot_fork(monkeypatch, capsys,
+                                                                 tmp_path):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    monkeypatch.setattr("cosim.forked.can_fork", lambda: False)
     code, err = _main(capsys, "report", "--out", str(tmp_path / "report"))
     assert code == 1 and "cosim report needs dask.distributed" in err and "[sweep]" in err
     assert not (tmp_path / "report").exists()

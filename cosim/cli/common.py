@@ -132,7 +132,13 @@ def checked(scenario) -> None:
             check_fmus_not_ours(setup)  # before ours are built: that takes seconds
 
 
-def needs_dask(command: str) -> None:
+def needs_dask(command: str, scheduler: str | None = None) -> None:
+    """Refused before any work without dask.distributed, where the command needs it: on
+    a named scheduler, or where the system cannot fork its local workers
+    (:mod:`cosim.studies.pool`)."""
+    from ..forked import can_fork
+    if scheduler is None and can_fork():
+        return
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -176,9 +182,11 @@ def fmu_options(p: argparse.ArgumentParser) -> None:
 
 
 def cluster_options(p: argparse.ArgumentParser, out_default: str) -> None:
-    """The options of a study on the Dask machinery."""
-    p.add_argument("--scheduler", help="address of a dask scheduler (default: local cluster)")
-    p.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+    """The options of a study on the sweep machinery."""
+    p.add_argument("--scheduler", help="address of a dask scheduler (default: local worker "
+                                       "processes)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per "
+                                               "core)")
     p.add_argument("--out", help=f"output folder (default {out_default})")
     fmu_options(p)
     p.add_argument("--progress", action="store_true", help="progress bar even when not a tty")

@@ -7,7 +7,7 @@ from .common import fmu_options, levels, needs_dask, progress_bar, say
 
 
 def cmd_report(args) -> int:
-    needs_dask("report")  # its studies run on dask: refused before minutes of work
+    needs_dask("report")  # refused before minutes of work, where it needs dask
     from ..engine.output_lock import check_writable
     from ..studies.report import report
     out = check_writable(Path(args.out or "results/report"), parents=not args.out)

@@ -1,5 +1,5 @@
-"""``cosim study rate-limit | robustness | frontier``: the trade-off studies on the Dask
-sweep machinery."""
+"""``cosim study rate-limit | robustness | frontier``: the trade-off studies on the sweep
+machinery (local worker processes, or Dask)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,7 +20,7 @@ from .common import (
 
 
 def cmd_study(args) -> int:
-    needs_dask("study")
+    needs_dask("study", args.scheduler)
     from ..engine.output_lock import check_writable
     from ..studies.study import DEFAULT_LIMITS, rate_limit_study
     scenario = load(args)
@@ -61,7 +61,7 @@ def cmd_study(args) -> int:
 
 
 def cmd_robustness(args) -> int:
-    needs_dask("study robustness")
+    needs_dask("study robustness", args.scheduler)
     from ..engine.output_lock import check_writable
     from ..studies.robustness import robustness_study
     scenario = load(args)
@@ -106,7 +106,7 @@ def robustness_lines(st: dict) -> list[str]:
 
 
 def cmd_frontier(args) -> int:
-    needs_dask("study frontier")
+    needs_dask("study frontier", args.scheduler)
     from ..engine.output_lock import check_writable
     from ..studies.frontier import DEFAULT_LIMITS, DEFAULT_PAIRS, frontier_markdown, frontier_study
     names = [tuple(x.split(":", 1)) if ":" in x else (x, x.replace("-optimal", "-feasible"))
@@ -142,7 +142,7 @@ def cmd_frontier(args) -> int:
 
 
 def add_to(sub) -> None:
-    st = sub.add_parser("study", help="trade-off studies on the Dask sweep machinery")
+    st = sub.add_parser("study", help="trade-off studies on the sweep machinery")
     studies = st.add_subparsers(dest="study", required=True)
     rl = studies.add_parser("rate-limit", help="events and pressure error against the "
                                                "well-rate limit Q_max (rate_limit on)")

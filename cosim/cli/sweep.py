@@ -1,4 +1,4 @@
-"""``cosim sweep``: Monte Carlo over the uncertain plant parameters on Dask."""
+"""``cosim sweep``: Monte Carlo over the uncertain plant parameters."""
 from __future__ import annotations
 
 from ..engine.progress import Progress  # light: sys and time only
@@ -11,11 +11,18 @@ from .common import (
     out_folder,
     progress_bar,
     scenario_options,
+    spin_up_cache,
 )
 
 
 def cmd_sweep(args) -> int:
-    needs_dask("sweep")
+    needs_dask("sweep", args.scheduler)
+    from ..results.figure_workers import FigureWorkers
+    with FigureWorkers() as figures:  # matplotlib imported on the core this start leaves idle
+        return _sweep(args, figures)
+
+
+def _sweep(args, figures) -> int:
     from ..engine.output_lock import check_writable
     from ..studies.sweep import summarise, sweep
     scenario = load(args)
@@ -24,11 +31,16 @@ def cmd_sweep(args) -> int:
     if args.samples < 1:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
     out = check_writable(out_folder(args, scenario, "-sweep"), parents=not args.out)
+    cache = spin_up_cache(args)  # its W searches: the one the samples share, kept
+    if cache:
+        cache.load_weights()
     checked(scenario)
     fmus_ready(args, None, scenario.geometry)
     progress = Progress("sweep", progress_bar(args))
     result = sweep(scenario, args.samples, args.seed, out, args.fmus, args.scheduler,
-                   args.workers, progress, build=False)
+                   args.workers, progress, build=False, figures=figures)
+    if cache:
+        cache.save_weights()
     s = summarise(result["records"])
     print(f"{scenario.name}: {result['samples']} samples ({result['computed']} computed now "
           f"in {result['wall_time_s']:.1f} s, {result['failed']} failed); proof conditions "
@@ -45,13 +57,14 @@ def cmd_sweep(args) -> int:
 
 def add_to(sub) -> None:
     sw = sub.add_parser("sweep", help="Monte Carlo over the uncertain plant parameters on "
-                                      "Dask (local cluster unless --scheduler)")
+                                      "local worker processes, or on Dask with --scheduler")
     scenario_options(sw)
     sw.add_argument("--samples", type=int, required=True, help="number of samples")
     sw.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sw.add_argument("--scheduler", help="address of a dask scheduler, e.g. tcp://host:8786 "
-                                        "(default: a local cluster)")
-    sw.add_argument("--workers", type=int, help="local cluster size (default: one per core)")
+                                        "(default: local worker processes)")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: one per "
+                                                "core)")
     sw.add_argument("--out", help="output folder (default results/SCENARIO-sweep)")
     fmu_options(sw)
     sw.add_argument("--progress", action="store_true", help="progress bar even when not a tty")

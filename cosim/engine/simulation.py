@@ -21,6 +21,9 @@ Keyword arguments, after FMPy's ``simulate_fmu``:
     :func:`cosim.engine.fmus.default_fmu_dir`) and whether stale FMUs are rebuilt there;
   * ``record=False`` keeps no rows in the result (only the summary): for long runs
     whose rows the observers already take;
+  * ``baseline=False`` skips the uncontrolled run beside a closed loop (a third of a
+    sample's time in a sweep, which uses none of it): the result then has no baseline
+    and the summary's ``events_uncontrolled`` is None;
   * ``fmi_log``: a file that gets every FMI call with its arguments and status, and
     every message the FMUs log (:mod:`cosim.engine.fmi_log`);
   * ``blas_threads``: the BLAS threads (numpy's OpenBLAS) during the run, restored after
@@ -90,17 +93,17 @@ def simulate(scenario: str | Path | Scenario = "scenario-1", *, engine: str = "f
              set: dict | None = None, observers=(), cache=None,
              fmus: str | Path | None = None, build: bool = True, record: bool = True,
              blas_threads: int | None = 1, progress=False, outputs=None,
-             fmi_log: str | Path | None = None) -> Result:
+             fmi_log: str | Path | None = None, baseline: bool = True) -> Result:
     """``progress``: True for a bar on stderr, or a callable ``(done, total)`` called
     about 200 times over the run."""
     with fmi_calls_to(fmi_log):
         return _simulate(scenario, engine, step, stop, ordering, record_every, set,
                          observers, cache, fmus, build, record, blas_threads, progress,
-                         outputs)
+                         outputs, baseline)
 
 
 def _simulate(scenario, engine, step, stop, ordering, record_every, set, observers, cache,
-              fmus, build, record, blas_threads, progress, outputs) -> Result:
+              fmus, build, record, blas_threads, progress, outputs, baseline) -> Result:
     s = scenario_with(scenario, step=step, stop=stop, ordering=ordering,
                       record_every=record_every, set=set, outputs=outputs)
     if progress:
@@ -123,7 +126,8 @@ def _simulate(scenario, engine, step, stop, ordering, record_every, set, observe
         with _blas(blas_threads):
             return run_open_loop(s, fmus, observers, cache, build, record)
     return run_closed_loop(s, engine=engine, fmus=fmus, observers=observers, cache=cache,
-                           build=build, record=record, blas_threads=blas_threads)
+                           build=build, record=record, blas_threads=blas_threads,
+                           baseline=baseline)
 
 
 def scenario_with(scenario, step=None, stop=None, ordering=None, record_every=None,
@@ -160,9 +164,11 @@ class Resume:
 
 def run_closed_loop(scenario: Scenario, engine: str = "fmu", fmus=None, observers=(),
                     cache=None, build: bool = True, resume: Resume | None = None,
-                    record: bool = True, blas_threads: int | None = 1) -> Result:
+                    record: bool = True, blas_threads: int | None = 1,
+                    baseline: bool = True) -> Result:
     with _blas(blas_threads):
-        return _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record)
+        return _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record,
+                            baseline)
 
 
 def _blas(threads: int | None):
@@ -173,7 +179,8 @@ def _blas(threads: int | None):
     return threadpool_limits(limits=threads, user_api="blas")
 
 
-def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record) -> Result:
+def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record,
+                 baseline) -> Result:
     if resume and engine != "fmu":
         raise ValueError("only FMU runs are checkpointed and resumed")
     setup = closed_loop.prepare(scenario)
@@ -195,7 +202,7 @@ def _closed_loop(scenario, engine, fmus, observers, cache, build, resume, record
     if resume is not None:
         spin = SpinUp(resume.outputs_t0, None, resume.baseline, resume.spin_wall)
     elif our_plant:
-        spin = _spin_up(setup, engine, plant_path, cache)
+        spin = _spin_up(setup, engine, plant_path, cache, baseline)
     else:
         spin = foreign_start(plant_path, setup)
     start = closed_loop.start_conditions(setup, spin.y_u0(), spin.outputs_t0["u_mean"])
@@ -384,7 +391,9 @@ def _event_region_names(geometry: str) -> tuple[str, ...]:
     return load_geometry(geometry).event_region_names
 
 
-def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
+def _spin_up(setup, engine: str, plant_path: Path | None, cache, baseline=True) -> SpinUp:
+    """The spin-up (and the baseline unless not ``baseline``): from ``cache`` if it has
+    them, else run, and kept there if it is complete."""
     key = None
     if cache is not None:
         from .cache import spin_up_key
@@ -393,9 +402,10 @@ def _spin_up(setup, engine: str, plant_path: Path | None, cache) -> SpinUp:
         log.debug(f"spin-up cache {'hit' if hit else 'miss'}: {cache.folder / key}.spinup")
         if hit is not None:
             return hit
-    spin = spin_up_fmu(plant_path, setup) if engine == "fmu" else spin_up_pure(setup)
+    spin = spin_up_fmu(plant_path, setup, baseline) if engine == "fmu" else \
+        spin_up_pure(setup, baseline)
     log.debug(f"spin-up ({engine}) to t0 = {setup.t0:.6g} s in {spin.wall_s:.2f} s")
-    if cache is not None:
+    if cache is not None and baseline:
         cache.put(key, spin)
     return spin
 

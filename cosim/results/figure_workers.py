@@ -1,4 +1,5 @@
-"""A process, forked before ``cosim run``'s loop, that draws its figures after it.
+"""A process, forked before ``cosim run``'s loop (or a sweep's samples), that draws
+its figures after it.
 
 Drawing the figures cost as much as the run: matplotlib's import (0.4-0.6 s here) and
 its first text layout, then about 0.3 s a figure. :class:`FigureWorkers` forks a child
@@ -10,32 +11,18 @@ as ``cosim plot`` does (:func:`cosim.results.plots.plot_result` with ``processes
 once more, with matplotlib imported and warm), and :meth:`draw` waits for it. The
 figures are complete when ``draw`` returns, as before: the command's files are all there
 when it ends. Where the system cannot fork, or the child has gone, they are drawn here.
+:meth:`FigureWorkers.call` runs another drawing function there the same way: ``cosim
+sweep`` forks the child as it starts, while its other core is idle, and has it draw the
+sweep's figures (:func:`cosim.studies.sweep_plots.plot_sweep`) once the samples are in.
 """
 from __future__ import annotations
 
 import os
 import pickle
 import signal
-import struct
 from pathlib import Path
 
-from ..forked import answer_value, answered, can_fork, fork
-
-_LENGTH = struct.Struct("<q")
-
-
-def _send(fd_file, payload: bytes) -> None:
-    fd_file.write(_LENGTH.pack(len(payload)) + payload)
-    fd_file.flush()
-
-
-def _receive(fd_file) -> bytes | None:
-    head = fd_file.read(_LENGTH.size)
-    if len(head) < _LENGTH.size:
-        return None
-    n = _LENGTH.unpack(head)[0]
-    data = fd_file.read(n)
-    return data if len(data) == n else None
+from ..forked import answer_value, answered, can_fork, fork, receive, send
 
 
 class _Child:
@@ -47,13 +34,13 @@ class _Child:
             os.close(self._to_child_w)
             os.close(self._from_child_r)
             with open(to_child_r, "rb") as requests, open(from_child_w, "wb") as answers:
-                from .plots import plot_result, warm
+                from .plots import warm
                 warm()
-                request = _receive(requests)
+                request = receive(requests)
                 if request is None:
                     return  # the run failed or was interrupted: nothing to draw
-                result, out_dir = pickle.loads(request)
-                _send(answers, answered(lambda: plot_result(result, out_dir, processes=2)))
+                job, args = pickle.loads(request)
+                send(answers, answered(lambda: job(*args)))
         self.pid = fork(serve)
         os.close(to_child_r)
         os.close(from_child_w)
@@ -62,13 +49,13 @@ class _Child:
 
     def ask(self, payload: bytes) -> bool:
         try:
-            _send(self.requests, payload)
+            send(self.requests, payload)
             return True
         except BrokenPipeError:  # the child has gone: the caller draws its share
             return False
 
     def answer(self) -> bytes | None:
-        return _receive(self.answers) or None
+        return receive(self.answers) or None
 
     def close(self, stop: bool) -> None:
         if stop and self.pid is not None:
@@ -108,17 +95,26 @@ class FigureWorkers:
 
     def draw(self, result, out_dir: Path) -> list[Path]:
         """``result``'s figures in ``out_dir``."""
-        from .plots import plot_result
         from .result import Result
         light = Result(result.table, result.summary, None, result.baseline)
+        return self.call(_plot_result_on_two, light, Path(out_dir))
+
+    def call(self, job, *args):
+        """``job(*args)`` in the child (here if there is none, or it has gone): ``job`` a
+        module-level function, its arguments pickled to it."""
         answer = None
         try:
-            if self.child is not None and self.child.ask(pickle.dumps((light, Path(out_dir)))):
+            if self.child is not None and self.child.ask(pickle.dumps((job, args))):
                 answer = self.child.answer()
             if answer is None:  # no child, or it has gone
-                return plot_result(result, out_dir, processes=2)
+                return job(*args)
         except BaseException:
             self.close(stop=True)
             raise
         self.close(stop=False)
         return answer_value(answer, "the figure process ended")
+
+
+def _plot_result_on_two(result, out_dir: Path) -> list[Path]:
+    from .plots import plot_result
+    return plot_result(result, out_dir, processes=2)

@@ -1,4 +1,4 @@
-"""``cosim sweep``: Monte Carlo over the uncertain plant parameters on Dask, each sample a
+"""``cosim sweep``: Monte Carlo over the uncertain plant parameters, each sample a
 full co-simulation through the two FMUs, the controller keeping its nominal values
 (the paper's robustness claim, Assumption 3).
 
@@ -8,9 +8,12 @@ whatever N), a factor uniform in [1 - r, 1 + r] for each parameter of
 the scenario's ``[sweep.ranges]`` says otherwise) and multiplies the plant's value.
 
 Where it runs: ``--scheduler tcp://host:port`` uses an existing dask.distributed cluster;
-without it a LocalCluster with one single-threaded worker process per core. The FMUs
-travel with the tasks as bytes, and each task writes them into a folder of its own,
-loads them there and removes it, so workers need no shared file system.
+without it one worker process per core, forked from this one (:mod:`.pool`; a Dask
+LocalCluster where the system cannot fork). The FMUs travel with the tasks as bytes, and
+each task writes them into a folder of its own, loads them there and removes it, so
+workers need no shared file system. The controller's W search runs once, here, and its
+result goes to the workers with the FMUs. A sample runs no uncontrolled baseline: none of
+its metrics uses one.
 
 Nothing is lost: each finished sample, or its error, is appended to ``samples.jsonl``
 (flushed and fsynced) as it arrives. Running the same command again reads that file and
@@ -46,6 +49,7 @@ from reservoir.parameters import PlantParameters
 from reservoir.regions import output_regions
 
 from ..files import atomic_write, open_append, open_existing, replacing
+from ..forked import can_fork
 from ..results.observers import Observer, RunInfo
 from ..scenarios.scenario import Scenario, scenario_from_json
 
@@ -140,6 +144,35 @@ def _fmu_bundle(scenario: Scenario, fmu_dir: Path, build: bool) -> dict[str, byt
 
 
 @contextmanager
+def _tasks(fn, arguments: list[tuple], shared: tuple, scheduler: str | None,
+           n_workers: int):
+    """``with _tasks(...) as done: for i, value in done``: value is
+    ``fn(*arguments[i], *shared)`` as each task ends, or a :class:`.pool.TaskLost` for one
+    whose worker died. On workers forked from here (:mod:`.pool`), unless a scheduler is
+    named or the system cannot fork: then on Dask, ``shared`` sent once to every
+    worker."""
+    if scheduler is None and can_fork():
+        from .pool import forked_tasks
+        with forked_tasks(fn, arguments, n_workers, shared) as done:
+            yield done
+        return
+    from dask.distributed import KilledWorker, as_completed
+    from .pool import TaskLost
+    with _client(scheduler, n_workers) as client:
+        extra = [client.scatter([x], broadcast=True)[0] for x in shared]
+        futures = {client.submit(fn, *args, *extra, pure=False): i
+                   for i, args in enumerate(arguments)}
+
+        def done():
+            for future in as_completed(list(futures)):
+                try:
+                    yield futures[future], future.result()
+                except KilledWorker as exc:
+                    yield futures[future], TaskLost(f"Dask gave the task up: {exc}")
+        yield done()
+
+
+@contextmanager
 def _client(scheduler: str | None, n_workers: int):
     """A Dask client on ``scheduler``, or on a local cluster of ``n_workers`` processes
     (one thread each) that is closed with it."""
@@ -228,12 +261,17 @@ def _drop_fmu_resources_from_path() -> None:
         Path(p).name == "resources" and (Path(p).parent / "modelDescription.xml").is_file())]
 
 
-def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -> dict:
-    """One sample, never raising: the metrics and the output series, or the error."""
+def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes],
+               weights: dict | None = None) -> dict:
+    """One sample, never raising: the metrics and the output series, or the error.
+    ``weights``: W searches already run (:func:`controller_fmu.weights.searches`)."""
     _drop_fmu_resources_from_path()
+    from controller_fmu.weights import remember
+
     from ..engine import closed_loop
     from ..engine.simulation import simulate
     start = time.perf_counter()
+    remember(weights or {})
     scenario = scenario_from_json(scenario_json)
     f = factors(scenario, seed, i)
     out = {"sample": i, "factors": f, "worker_pid": os.getpid()}
@@ -243,7 +281,7 @@ def run_sample(scenario_json: dict, seed: int, i: int, fmus: dict[str, bytes]) -
         series = _Series()
         with _fmu_folder(fmus) as folder:
             summary = simulate(s, fmus=folder, build=False, observers=[series],
-                               record=False).summary
+                               record=False, baseline=False).summary
         out.update({k: summary[k] for k in METRICS if k in summary})
         out["series"] = series.rows().tolist()
         out["conditions_held"] = bool(out["delta_B_u"] < 1 and out["delta_B_R"] < 1)
@@ -326,8 +364,12 @@ def _check_header(out: Path, header: dict) -> None:
 
 def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
           scheduler: str | None = None, workers: int | None = None, progress=None,
-          build: bool = True) -> dict:
-    from dask.distributed import as_completed
+          build: bool = True, figures=None) -> dict:
+    """``figures``: a :class:`cosim.results.figure_workers.FigureWorkers` that draws the
+    figures (default: drawn here)."""
+    from controller_fmu.weights import searches
+
+    from ..engine import closed_loop
     out = Path(out)
     header = {"scenario": scenario.to_json(), "seed": seed}
     _check_header(out, header)
@@ -336,14 +378,16 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
     fmus = _fmu_bundle(scenario, fmu_dir, build)
     wall = time.perf_counter()
     if missing:
-        with _client(scheduler, workers or os.cpu_count() or 1) as client:
-            scenario_json = scenario.to_json()
-            fmus_future = client.scatter([fmus], broadcast=True)[0]
-            futures = [client.submit(run_sample, scenario_json, seed, i, fmus_future,
-                                     key=f"sample-{seed}-{i}", pure=False) for i in missing]
+        closed_loop.prepare(scenario)  # its W search, here once instead of on each worker
+        scenario_json = scenario.to_json()
+        with _tasks(run_sample, [(scenario_json, seed, i) for i in missing],
+                    (fmus, searches()), scheduler, workers or os.cpu_count() or 1) as ended:
             with open_append(out / SAMPLES, encoding="utf-8") as f:
-                for n, future in enumerate(as_completed(futures), start=1):
-                    record = future.result()
+                for n, (k, record) in enumerate(ended, start=1):
+                    if isinstance(record, Exception):  # its worker died
+                        i = missing[k]
+                        record = {"sample": i, "factors": factors(scenario, seed, i),
+                                  "error": f"{type(record).__name__}: {record}"}
                     f.write(json.dumps(record) + "\n")
                     f.flush()
                     os.fsync(f.fileno())
@@ -354,7 +398,10 @@ def sweep(scenario: Scenario, samples: int, seed: int, out: Path, fmu_dir: Path,
     records = [done[i] for i in sorted(done) if i < samples]
     write_table(out, records)
     from .sweep_plots import plot_sweep
-    plot_sweep(out, records, scenario, METRICS)
+    if figures is None:
+        plot_sweep(out, records, scenario, METRICS)
+    else:
+        figures.call(plot_sweep, out, records, scenario, METRICS)
     failed = [r for r in records if "error" in r]
     return {"samples": len(records), "computed": len(missing), "failed": len(failed),
             "wall_time_s": wall, "out": str(out), "records": records}
@@ -464,17 +511,17 @@ def run_scenario_cases(pairs: list[tuple[Scenario, dict]], fmu_dir: Path,
 def run_tasks(fn, arguments: list[tuple], scheduler: str | None = None,
               workers: int | None = None, progress=None, shared=None) -> list:
     """``fn(*args)`` (``fn(*args, shared)`` when ``shared`` is given: one object sent
-    once to every worker) for every tuple of ``arguments`` on Dask, in order."""
-    from dask.distributed import as_completed
+    once to every worker) for every tuple of ``arguments`` (:func:`_tasks`), in order. A
+    task whose worker died raises its :class:`.pool.TaskLost`."""
     if not arguments:
         return []
-    with _client(scheduler, workers or min(len(arguments), os.cpu_count() or 1)) as client:
-        extra = () if shared is None else (client.scatter([shared], broadcast=True)[0],)
-        futures = {client.submit(fn, *args, *extra, pure=False): i
-                   for i, args in enumerate(arguments)}
-        results = [None] * len(arguments)
-        for n, future in enumerate(as_completed(list(futures)), start=1):
-            results[futures[future]] = future.result()
+    results = [None] * len(arguments)
+    with _tasks(fn, arguments, () if shared is None else (shared,), scheduler,
+                workers or min(len(arguments), os.cpu_count() or 1)) as done:
+        for n, (i, value) in enumerate(done, start=1):
+            if isinstance(value, Exception):
+                raise value
+            results[i] = value
             if progress:
                 progress(n, len(arguments))
     return results

@@ -1,7 +1,9 @@
-"""cosim sweep on a real dask.distributed LocalCluster with 2 worker processes."""
+"""cosim sweep on 2 local worker processes (forked, cosim.studies.pool) and on a Dask
+cluster started with the dask CLI."""
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -60,6 +62,45 @@ def test_failed_samples_are_reported_not_lost(quick, fmu_dir, tmp_path):
         assert "sub-steps of max_step" in r["error"] and "series" not in r
     assert "sub-steps of max_step" in (tmp_path / "metrics.csv").read_text()
     assert sweep(broken, 2, 0, tmp_path, fmu_dir, workers=2)["computed"] == 0
+
+
+def test_a_sample_whose_worker_dies_is_recorded_as_failed_and_the_sweep_goes_on(
+        quick, fmu_dir, tmp_path, monkeypatch):
+    """A crash in native code ends the worker process: that sample's record says so, the
+    others run on a new worker, and the table and the summary count it as failed."""
+    import faulthandler
+    import signal
+
+    import cosim.studies.sweep as sweeping
+    real = sweeping.run_sample
+
+    def crashing(scenario_json, seed, i, *shared):
+        if i == 1:
+            faulthandler.disable()  # pytest's would print the crash's stacks
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return real(scenario_json, seed, i, *shared)
+    monkeypatch.setattr(sweeping, "run_sample", crashing)  # the forked workers inherit it
+    result = sweep(quick, 3, 0, tmp_path, fmu_dir, workers=2)
+    assert result["samples"] == 3 and result["failed"] == 1
+    records = {r["sample"]: r for r in _lines(tmp_path)}
+    assert "TaskLost" in records[1]["error"] and "SIGSEGV" in records[1]["error"]
+    assert records[1]["factors"] == factors(quick, 0, 1)
+    assert all("error" not in records[i] for i in (0, 2))
+
+
+def test_a_sample_runs_no_baseline_and_its_closed_loop_is_the_same(quick, fmu_dir):
+    """baseline=False skips the uncontrolled run only: the closed loop's summary is the
+    same to the bit."""
+    from cosim.engine.simulation import simulate
+    with_baseline = simulate(quick, fmus=fmu_dir, record=False)
+    without = simulate(quick, fmus=fmu_dir, record=False, baseline=False)
+    assert with_baseline.baseline is not None and without.baseline is None
+    assert with_baseline.summary["events_uncontrolled"] > 0
+    assert without.summary["events_uncontrolled"] is None
+    timed = {k for k in with_baseline.summary if k.startswith("wall_time")}
+    differ = {k for k in with_baseline.summary
+              if k not in timed and with_baseline.summary[k] != without.summary[k]}
+    assert differ == {"events_uncontrolled"}
 
 
 @pytest.mark.long

@@ -44,6 +44,8 @@ def test_plot_redraws_a_sweep_folder_with_named_axes(tmp_path, monkeypatch, caps
     monkeypatch.setattr(plots, "_save", keep)
     import cosim.studies.sweep_plots
     monkeypatch.setattr(cosim.studies.sweep_plots, "_save", keep)
+    # both figures here, where keep() sees them (they are drawn in two processes)
+    monkeypatch.setattr(cosim.studies.sweep_plots, "split", lambda jobs: [j() for j in jobs])
     assert cli.main(["plot", str(tmp_path / "sweep")]) == 0
     assert (tmp_path / "sweep" / "distributions.png").stat().st_size > 10_000
     hists = drawn["distributions"]
