@@ -57,6 +57,19 @@ def output_regions(path: str | Path = DEFAULT_GEOMETRY) -> OutputRegions:
 _BY_DIGEST: dict[str, OutputRegions] = {}
 
 
+def known() -> list[OutputRegions]:
+    """The regions this process has computed, for :func:`remember` in another one."""
+    return list(_BY_DIGEST.values())
+
+
+def remember(regions: list[OutputRegions]) -> None:
+    """Take regions another process computed (:func:`known`): a process that draws a
+    run's figures then needs no mesh (0.45 s of scikit-fem's import and a level-0
+    discretisation where no stored one is at hand)."""
+    for r in regions:
+        _BY_DIGEST.setdefault(r.digest, r)
+
+
 def regions_of(geometry: Geometry, path: str | None = None) -> OutputRegions:
     """The output regions of a geometry (kept per geometry digest). A well of the free
     remainder has no incidence: its column of B0 is zero."""

@@ -18,9 +18,14 @@ def cosim(*args, cwd=None, env=None):
 
 
 def test_run_default_scenario_writes_results_summary_and_plots(tmp_path, fmu_dir):
-    out = tmp_path / "r"
-    r = cosim("run", "--stop", "60d", "--quiet", "--out", str(out), "--fmus", str(fmu_dir))
+    out, tmp = tmp_path / "r", tmp_path / "tmp"
+    tmp.mkdir()
+    r = cosim("run", "--stop", "60d", "--quiet", "--out", str(out), "--fmus", str(fmu_dir),
+              env=dict(os.environ, TMPDIR=str(tmp)))
     assert r.returncode == 0, r.stderr
+    # the command ends with os._exit once main returns (cosim.cli.entry): the exit
+    # handlers still ran, which remove fmpy's folders of the instances
+    assert not list(tmp.iterdir())
     assert "scenario-1: 60 steps of 86400 s (gauss-seidel)" in r.stdout
     lines = (out / "results.csv").read_text().splitlines()
     names, units = lines[0].split(","), lines[1].split(",")

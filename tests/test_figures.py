@@ -104,3 +104,35 @@ def test_history_marks_the_clock_reset_and_draws_the_observed_total_as_one_value
     assert len(observed) == 1 and len(observed[0].get_xdata()) == 1  # a point, not a line
     assert observed[0].get_ydata()[0] == plots.OBSERVED_EVENTS
     assert any("not in this repository" in t.get_text() for t in counts.texts)
+
+
+def test_the_figure_process_takes_the_runs_regions_and_builds_no_mesh(tmp_path):
+    """cosim run sends the output regions it computed to the process that draws its
+    figures (reservoir.regions.known, remember): that process then imports no
+    scikit-fem and discretises nothing (it did, 0.45 s after the loop, where no stored
+    discretisation was set)."""
+    import pickle
+    import subprocess
+    import sys
+
+    from reservoir import regions
+    mine = regions.output_regions()
+    (tmp_path / "known.pickle").write_bytes(pickle.dumps(regions.known()))
+    code = f"""
+import pickle, sys
+from reservoir import regions
+regions.remember(pickle.loads(open({str(tmp_path / "known.pickle")!r}, "rb").read()))
+r = regions.output_regions()
+print(r.names, r.incidence.tolist(), "skfem" in sys.modules, "scipy.spatial" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == f"{mine.names} {mine.incidence.tolist()} False False"
+
+
+def test_a_log_axis_is_labelled_in_powers_of_ten_as_plain_text():
+    """The decades as text (no mathtext to parse for each figure), and a value that is
+    no power of ten as itself."""
+    assert [plots._decade(v) for v in (1e-3, 1.0, 100.0, 1e12)] == ["10⁻³", "10⁰", "10²",
+                                                                    "10¹²"]
+    assert plots._decade(2.0) == "2" and plots._decade(0.0) == ""

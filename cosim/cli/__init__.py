@@ -102,5 +102,23 @@ def _remove_made_folders() -> None:
 def entry() -> None:
     """The ``cosim`` command. Once main has returned, every file is complete and the
     summary printed: a Ctrl-C during the interpreter's shutdown then changes nothing, and
-    the exit status stays main's (it was -2, killed by SIGINT, when one came there)."""
-    sys.exit(main(exiting=True))
+    the exit status stays main's (it was -2, killed by SIGINT, when one came there).
+
+    The interpreter's own shutdown then only tears down its modules and frees memory:
+    0.08-0.1 s after a run here (the whole tail after the figures), for nothing the
+    command leaves behind. So, when no other thread runs, the exit handlers run, the
+    streams are flushed and the process ends with ``os._exit``, as a multiprocessing
+    child does; otherwise (a thread still running) the ordinary exit, which joins it."""
+    code = main(exiting=True)
+    import threading
+    if threading.active_count() > 1:
+        sys.exit(code)
+    import atexit
+    import os
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader gone, or a stream closed: nothing to save
+            pass
+    os._exit(code)

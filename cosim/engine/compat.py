@@ -39,8 +39,23 @@ _EXTRACTED: list[str] = []
 
 @atexit.register
 def _remove_extracted() -> None:
-    for folder in _EXTRACTED:
+    remove_extracted()
+
+
+def extracted() -> int:
+    """How many FMU folders this process has extracted (for :func:`remove_extracted`)."""
+    return len(_EXTRACTED)
+
+
+def remove_extracted(since: int = 0) -> None:
+    """The folders extracted since there were ``since``, removed now, for a process that
+    runs no exit handler: a sweep's worker ends with ``os._exit`` (forked) or is killed
+    (a Dask cluster's close), and left three folders a sample behind. Their instances
+    must be freed; a library still mapped keeps its pages on Linux once its file is
+    gone."""
+    for folder in _EXTRACTED[since:]:
         shutil.rmtree(folder, ignore_errors=True)
+    del _EXTRACTED[since:]
 
 
 def extract_fresh(fmu: Path) -> str:

@@ -96,8 +96,9 @@ class FigureWorkers:
     def draw(self, result, out_dir: Path) -> list[Path]:
         """``result``'s figures in ``out_dir``."""
         from .result import Result
+        from reservoir import regions
         light = Result(result.table, result.summary, None, result.baseline)
-        return self.call(_plot_result_on_two, light, Path(out_dir))
+        return self.call(_plot_result_on_two, light, Path(out_dir), regions.known())
 
     def call(self, job, *args):
         """``job(*args)`` in the child (here if there is none, or it has gone): ``job`` a
@@ -115,6 +116,11 @@ class FigureWorkers:
         return answer_value(answer, "the figure process ended")
 
 
-def _plot_result_on_two(result, out_dir: Path) -> list[Path]:
+def _plot_result_on_two(result, out_dir: Path, known_regions) -> list[Path]:
+    """The figures of ``result`` on two processes, with the output regions (which wells
+    lie where) that the run's process computed."""
+    from reservoir import regions
+
     from .plots import plot_result
+    regions.remember(known_regions)
     return plot_result(result, out_dir, processes=2)

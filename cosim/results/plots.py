@@ -110,17 +110,26 @@ def plot_result(result, out_dir: Path, processes: int = 1) -> list[Path]:
     # each figure where the run recorded what it draws (--outputs may keep less); an open
     # loop has no controller, a controller not ours may give no sigma, a plant not ours
     # may count no events
-    figures = [(y_u + ["plant.y_R[1]"] + (r_u if "controller.r_R[1]" in t else []),
+    figures = [("outputs", y_u + ["plant.y_R[1]"] + (r_u if "controller.r_R[1]" in t else []),
                 lambda: _outputs(out_dir, data, year, name, regions, s)),
-               (wells, lambda: _wells(out_dir, data, year, name, regions, s)),
-               (y_u + r_u + [f"controller.sigma[{m_u + 1}]"],
+               ("wells", wells, lambda: _wells(out_dir, data, year, name, regions, s)),
+               ("error_norm", y_u + r_u + [f"controller.sigma[{m_u + 1}]"],
                 lambda: _error_norm(out_dir, data, year, s)),
-               (["plant.events"], lambda: _events(out_dir, data, year, base, base_year, s))]
-    jobs = [job for needs, job in figures if _has(t, needs)]
+               ("events", ["plant.events"],
+                lambda: _events(out_dir, data, year, base, base_year, s))]
+    jobs = [(figure, job) for figure, needs, job in figures if _has(t, needs)]
     if processes < 2:
-        return [job() for job in jobs]
+        return [job() for _, job in jobs]
     _pyplot()  # imported once, before the fork
-    return split(jobs)  # every other figure in the child: about half of the work each
+    # split() draws every other job in the child; in this order the outputs and the
+    # events (0.20 and 0.22 s here) in one process, the wells and the error norm (0.25
+    # and 0.10 s) in the other: the most even of the three pairings
+    paired = sorted(jobs, key=lambda j: _PAIRING.index(j[0]))
+    drawn = dict(zip([figure for figure, _ in paired], split([job for _, job in paired])))
+    return [drawn[figure] for figure, _ in jobs]
+
+
+_PAIRING = ("outputs", "wells", "events", "error_norm")
 
 
 def _has(table, names) -> bool:
@@ -129,7 +138,9 @@ def _has(table, names) -> bool:
 
 def warm() -> None:
     """matplotlib imported and one small figure drawn (fonts found and loaded, the text
-    layout's caches filled): what a figure worker does while the run steps."""
+    layout's caches filled): what a figure worker does while the run steps. (A log
+    axis's tick labels are mathtext, parsed again for each figure: the parse is kept
+    per renderer, which each figure makes anew.)"""
     import io
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(2, 1.5))
@@ -185,6 +196,28 @@ def stamp_unphysical(fig, summary: dict | None) -> None:
              bbox=dict(facecolor="white", edgecolor="red", alpha=0.8))
 
 
+def _decades(ax) -> None:
+    """A log axis labelled 10⁻³ ... in plain text, without minor ticks. The default
+    labels are mathtext, parsed anew for each figure (13 ms a label here); the minor
+    ticks, eight a decade, each cost a millisecond to make and draw."""
+    from matplotlib.ticker import FuncFormatter, NullLocator
+    ax.yaxis.set_major_formatter(FuncFormatter(_decade))
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _decade(value: float, _position=None) -> str:
+    """10 to the power of ``value``'s exponent, where ``value`` is a power of ten."""
+    if not value > 0:
+        return ""
+    exponent = round(np.log10(value))
+    if not np.isclose(value, 10.0 ** exponent, rtol=1e-9):
+        return f"{value:g}"
+    return "10" + str(exponent).translate(_SUPERSCRIPT)
+
+
 def _save(fig, path: Path, layout: bool = True, summary: dict | None = None) -> Path:
     """Drawn to ``path.partial.png`` and renamed: an interrupted plot leaves no half file.
     ``layout``: the fixed margins of a column of panels (False: the caller's).
@@ -199,7 +232,9 @@ def _save(fig, path: Path, layout: bool = True, summary: dict | None = None) -> 
                             bottom=m["bottom"] / h, top=1 - m["top"] / h, hspace=0.08)
     try:
         with replacing(path, keep_suffix=True) as partial:
-            fig.savefig(partial, dpi=120)
+            # zlib's fastest level: the default 6 took a tenth of the drawing's time
+            # (cProfile), for files that differ by under 20 % either way
+            fig.savefig(partial, dpi=120, pil_kwargs={"compress_level": 1})
     finally:
         _pyplot().close(fig)
     return path
@@ -303,6 +338,7 @@ def _error_norm(out_dir, data, year, summary) -> Path:
     norm = data.drawn(full)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(year, np.maximum(norm, 1e-12))
+    _decades(ax)
     # the axis from the run after its first point: the start is tracked exactly (sigma =
     # 0 at t0), and its floor stretched the axis by 8-10 decades below the error band
     after = full[1:][full[1:] > 0]
@@ -348,6 +384,7 @@ def _events(out_dir, data, year, baseline, base_year, summary) -> Path:
                         ls=(0, (4, 1 + i % 3)), color=REGION_COLOURS[i % len(REGION_COLOURS)],
                         label=f"{region} ({n:.1f})")
     ax_log.set_yscale("log")
+    _decades(ax_log)
     positive = events[events > 0]
     if positive.size:  # from a hundredth of the run's first count: not the first row's 0
         low, high = ax_log.get_ylim()

@@ -94,14 +94,17 @@ def delta_B(setup) -> tuple[float, float]:
 
 @contextmanager
 def _fmu_folder(fmus: dict[str, bytes]):
-    """The FMUs as files for one task, in a folder removed when the task ends. A folder
+    """The FMUs as files for one task, in a folder removed when the task ends (and the
+    folders fmpy extracted them to for the task's instances with it). A folder
     kept for the worker process's lifetime was never removed (and a worker that the
     cluster's close kills runs no clean-up): a sweep left one per worker, 0.85 MB each.
     Writing them costs milliseconds; a sample takes seconds. The name carries the
     worker's pid: a worker killed inside a task (Ctrl-C ends the cluster) cannot remove
     its folder, so each task first removes those of processes that are gone."""
+    from ..engine.compat import extracted, remove_extracted
     _remove_orphans(Path(tempfile.gettempdir()))
     folder = Path(tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-"))
+    before = extracted()
     try:
         for name, blob in fmus.items():
             (folder / name).parent.mkdir(parents=True, exist_ok=True)  # per-geometry FMUs
@@ -109,6 +112,7 @@ def _fmu_folder(fmus: dict[str, bytes]):
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+        remove_extracted(before)  # fmpy's folders of the task's instances, all freed
 
 
 _FOLDER_PREFIX = "cosim-sweep-fmus-"

@@ -28,12 +28,16 @@ def test_sweep_on_two_workers_matches_a_local_run_of_each_sample(quick, fmu_dir,
                                                                    plant_fmu_path,
                                                                    controller_fmu_path,
                                                                    monkeypatch):
-    workers_tmp = tmp_path / "tmp"  # the workers' temporary folder (they start with TMPDIR)
-    workers_tmp.mkdir()
+    import tempfile
+    workers_tmp = tmp_path / "tmp"  # the workers' temporary folder: forked, they inherit
+    workers_tmp.mkdir()             # tempfile's, and a process started takes TMPDIR
     monkeypatch.setenv("TMPDIR", str(workers_tmp))
-    result = sweep(quick, 4, 7, tmp_path, fmu_dir, workers=2)
-    # each worker kept its copy of the FMUs in a folder there, and never removed it
-    assert not list(workers_tmp.glob("cosim-sweep-fmus-*"))
+    monkeypatch.setattr(tempfile, "tempdir", str(workers_tmp))
+    result = sweep(quick, 4, 7, tmp_path / "out", fmu_dir, workers=2)
+    # nothing left there: each worker kept its copy of the FMUs in a folder it never
+    # removed, and fmpy's folders of the instances stayed (three a sample)
+    assert not list(workers_tmp.iterdir())
+    tmp_path = tmp_path / "out"
     assert result == {**result, "samples": 4, "computed": 4, "failed": 0}
     records = {r["sample"]: r for r in _lines(tmp_path)}
     assert sorted(records) == [0, 1, 2, 3]
