@@ -30,7 +30,8 @@ def main(argv=None):
     plain = []
     for i in range(2):  # the same co-simulations, one after the other in this process
         t = time.perf_counter()
-        simulate(sample_scenario(s, factors(s, 0, i)), fmus=args.fmus, record=False)
+        simulate(sample_scenario(s, factors(s, 0, i)), fmus=args.fmus, record=False,
+                 baseline=False)  # as a sample runs
         plain.append(time.perf_counter() - t)
     per_plain = min(plain)
     walls, results = {}, {}
@@ -44,15 +45,15 @@ def main(argv=None):
     for w, wall in walls.items():
         r = results[w]
         inside = [rec["wall_time_s"] for rec in r["records"]]
-        compute = r["wall_time_s"]  # from the cluster's start to the last result
+        compute = r["wall_time_s"]  # from the workers' start to the last result
         fixed = compute * w - sum(inside)
         print(f"  sweep, {w} worker(s): {wall:.2f} s wall ({compute:.2f} s computing, the rest"
               f" the FMU bundle, metrics.csv and the plots), {wall / args.samples:.2f} s per "
               f"sample, overhead {wall / args.samples * w - per_plain:+.2f} s per sample")
         print(f"     a sample on a worker: median {statistics.median(inside):.2f} s, "
               f"{statistics.median(inside) - per_plain:+.2f} s against the plain run (slowest "
-              f"{max(inside):.2f} s: a worker's first); the cluster's start, the FMU transfer and the idle tails "
-              f"{fixed:.2f} worker-s a sweep")
+              f"{max(inside):.2f} s: a worker's first); the workers' start, the FMU "
+              f"transfer and the idle tails {fixed:.2f} worker-s a sweep")
     print(f"  speed-up 2 workers / 1 worker: {walls[1] / walls[2]:.2f}")
 
 

@@ -349,22 +349,40 @@ def _segments_cross(p1, p2, q1, q2) -> bool:
             and orient(q1, q2, p1) * orient(q1, q2, p2) < 0)
 
 
+def _grid_points_in(region: Region, xs: np.ndarray, ys: np.ndarray):
+    """The grid (xs x ys, row-major by y) points inside ``region``: their flat indices
+    into the whole grid, and the points."""
+    if region.polygon is not None:
+        low, high = region.polygon.min(axis=0), region.polygon.max(axis=0)
+    else:
+        low = np.asarray(region.center) - region.radius
+        high = np.asarray(region.center) + region.radius
+    i0, i1 = np.searchsorted(xs, low[0]), np.searchsorted(xs, high[0], side="right")
+    j0, j1 = np.searchsorted(ys, low[1]), np.searchsorted(ys, high[1], side="right")
+    ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1))
+    points = np.column_stack([xs[ii.ravel()], ys[jj.ravel()]])
+    held = region.contains(points)
+    return (jj.ravel() * len(xs) + ii.ravel())[held], points[held]
+
+
 def _check_regions(outline, regions, positions, names, source, geometry) -> None:
     # A 0.1 km sampling grid is fine enough for regions of a few km and keeps the check
-    # independent of the mesh.
+    # independent of the mesh. Each region is tested on the grid's points in its bounding
+    # box only: no point outside it lies in the region, so the verdicts are those of the
+    # whole grid, in a tenth of the time (the whole grid took 17 ms of each of a run's
+    # three readings of the default file, one per FMU and the master's).
     lo, hi = outline.min(axis=0), outline.max(axis=0)
-    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], 0.1), np.arange(lo[1], hi[1], 0.1))
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
-    in_domain = points_in_polygon(grid, outline)
-    masks = [r.contains(grid) for r in regions]
-    for r, m in zip(regions, masks):
-        if not m.any():
+    xs, ys = np.arange(lo[0], hi[0], 0.1), np.arange(lo[1], hi[1], 0.1)
+    inside = [_grid_points_in(r, xs, ys) for r in regions]  # (indices, points) of each
+    for r, (index, points) in zip(regions, inside):
+        if not index.size:
             raise GeometryError(f"{source}: pressure region '{r.name}' is empty")
-        if (m & ~in_domain).sum() > 0.02 * m.sum():  # 2 %: grid cells cut by the outline
+        # 2 %: grid cells cut by the outline
+        if (~points_in_polygon(points, outline)).sum() > 0.02 * index.size:
             raise GeometryError(f"{source}: pressure region '{r.name}' extends outside the outline")
     for i in range(len(regions)):
         for j in range(i + 1, len(regions)):
-            if (masks[i] & masks[j]).any():
+            if np.intersect1d(inside[i][0], inside[j][0], assume_unique=True).size:
                 raise GeometryError(f"{source}: pressure regions '{regions[i].name}' and "
                                     f"'{regions[j].name}' overlap; regions must be disjoint "
                                     f"(paper, Assumption 4)")
@@ -380,7 +398,9 @@ def _check_regions(outline, regions, positions, names, source, geometry) -> None
                             f"regions) holds no well (paper, Assumption 4)")
     if geometry.explicit_seismicity_region:
         m_u = len(regions)
-        if not (geometry.region_of_point(grid[in_domain]) == m_u).any():
+        gx, gy = np.meshgrid(xs, ys)
+        grid = np.column_stack([gx.ravel(), gy.ravel()])
+        if not (geometry.region_of_point(grid[points_in_polygon(grid, outline)]) == m_u).any():
             raise GeometryError(f"{source}: the seismicity region '{geometry.seismicity_region_name}'"
                                 f" is empty")
         if not (geometry.region_of_point(positions) == m_u).any():

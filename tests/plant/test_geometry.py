@@ -70,3 +70,24 @@ def test_a_file_is_read_again_once_its_content_changes(tmp_path):
     assert again is not first and again.digest != first.digest
     path.write_text(text)
     assert load_geometry(path).digest == first.digest
+
+
+def test_the_region_checks_see_on_each_bounding_box_what_the_whole_grid_sees():
+    """_check_regions tests each region on the grid points of its bounding box only: the
+    same points, circles and polygons (a concave one among them), as the whole grid."""
+    import numpy as np
+
+    from reservoir.geometry import Region, _grid_points_in
+    g = load_geometry(DEFAULT_GEOMETRY)
+    lo, hi = g.outline_km.min(axis=0), g.outline_km.max(axis=0)
+    xs, ys = np.arange(lo[0], hi[0], 0.1), np.arange(lo[1], hi[1], 0.1)
+    gx, gy = np.meshgrid(xs, ys)
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    c = grid.mean(axis=0)
+    concave = Region("L", polygon=c + np.array([[0, 0], [6, 0], [6, 2], [2, 2], [2, 6], [0, 6]]))
+    edge = Region("on the grid's lines", center=(float(xs[40]), float(ys[30])), radius=2.0)
+    for region in [*g.pressure_regions, concave, edge]:
+        index, points = _grid_points_in(region, xs, ys)
+        whole = region.contains(grid)
+        assert np.array_equal(index, np.flatnonzero(whole)), region.name
+        assert np.array_equal(points, grid[whole]), region.name

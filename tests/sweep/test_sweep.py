@@ -68,6 +68,7 @@ def test_failed_samples_are_reported_not_lost(quick, fmu_dir, tmp_path):
     assert sweep(broken, 2, 0, tmp_path, fmu_dir, workers=2)["computed"] == 0
 
 
+@pytest.mark.long  # a sweep of 3 samples: ~8 s, in CI
 def test_a_sample_whose_worker_dies_is_recorded_as_failed_and_the_sweep_goes_on(
         quick, fmu_dir, tmp_path, monkeypatch):
     """A crash in native code ends the worker process: that sample's record says so, the
