@@ -188,7 +188,11 @@ def scripts(fmus: Path, instructions: bool) -> None:
         print(f"4. python benchmarks/{script} {' '.join(args)}", flush=True)
         out = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True,
                              text=True)
-        print("   " + (out.stdout or out.stderr).strip().replace("\n", "\n   "))
+        text = out.stdout.strip()
+        if out.returncode:  # its error under what it printed: a failure was printed as a
+            # half section, with nothing to say the rest was missing
+            text += f"\nFAILED (exit {out.returncode}):\n{out.stderr.strip()[-1500:]}"
+        print("   " + text.strip().replace("\n", "\n   "))
 
 
 def main(argv=None) -> None:

@@ -28,9 +28,14 @@ EMPTY = "int empty_do_step(void *c, double t, double h, int flag) { return 0; }\
 
 LOOP = """
 import ctypes, json, sys
-from cosim import fmu_instance
-from cosim.scenarios.scenario import load_scenario
-from cosim.engine.simulation import simulate
+try:  # cosim/ as sub-packages (dc55d1c on)
+    from cosim.engine import fmu_instance
+    from cosim.engine.simulation import simulate
+    from cosim.scenarios.reader import load_scenario
+except ImportError:  # a commit before it
+    from cosim import fmu_instance
+    from cosim.scenario import load_scenario
+    from cosim.simulation import simulate
 empty = ctypes.CDLL(sys.argv[2]).empty_do_step
 empty.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
 empty.restype = ctypes.c_int

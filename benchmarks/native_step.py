@@ -38,8 +38,12 @@ DAY = 86400.0
 
 LOOP = """
 import json, sys
-from cosim.engine.simulation import simulate
-from cosim.scenarios.scenario import load_scenario
+try:  # cosim/ as sub-packages (dc55d1c on)
+    from cosim.engine.simulation import simulate
+    from cosim.scenarios.reader import load_scenario
+except ImportError:  # a commit before it
+    from cosim.scenario import load_scenario
+    from cosim.simulation import simulate
 s = load_scenario("scenario-1")
 r = simulate(s, engine=sys.argv[1], fmus=sys.argv[2], record=False)
 print(json.dumps({"steps_s": r.summary["wall_time_steps_s"], "n": s.n_steps,

@@ -252,6 +252,10 @@ class Master:
                 row[s] = a
             dispatch.emit(k, times[k], self)
 
+        if not dispatch.observers:  # nobody takes the rows (a spin-up): none are made
+            def record(k: int) -> None:
+                pass
+
         if first == 0:
             record(0)
         steppers = [_Stepper(p) for p in ports]
