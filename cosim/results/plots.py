@@ -198,8 +198,9 @@ def stamp_unphysical(fig, summary: dict | None) -> None:
 
 def _decades(ax) -> None:
     """A log axis labelled 10⁻³ ... in plain text, without minor ticks. The default
-    labels are mathtext, parsed anew for each figure (13 ms a label here); the minor
-    ticks, eight a decade, each cost a millisecond to make and draw."""
+    labels are mathtext, parsed anew for each figure (the 11 labels of a run's two log
+    axes: 0.08 s under cProfile); the minor ticks, eight a decade, each cost about a
+    millisecond to make and draw."""
     from matplotlib.ticker import FuncFormatter, NullLocator
     ax.yaxis.set_major_formatter(FuncFormatter(_decade))
     ax.yaxis.set_minor_locator(NullLocator())

@@ -3,7 +3,7 @@ envelope of the outputs over the samples (``envelope.png``): every town's pressu
 SR of the seismicity region and the cumulative events, each as its median, its 5-95 %
 band and its min-max band. ``cosim plot SWEEP_FOLDER`` draws them again from
 ``samples.jsonl`` and ``sweep.json``. The two are drawn at once, one in a forked child
-(:func:`cosim.forked.split`): 0.4 s off a sweep of 8 samples on two cores."""
+(:func:`cosim.forked.split`)."""
 from __future__ import annotations
 
 from pathlib import Path
