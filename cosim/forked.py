@@ -126,6 +126,34 @@ def answered(job: Callable[[], object]) -> bytes:
         return pickle.dumps((False, f"{type(exc).__name__}: {exc}"))
 
 
+def served(serve: Callable, inherited=()) -> tuple[int, object, object]:
+    """A child (:func:`fork`) that runs ``serve(requests, answers)`` on two pipes, binary
+    files it reads and writes; it first closes ``inherited``, files of this process it
+    must not hold (a copy of another child's request pipe would keep that child from
+    ever reading its end). Returns the pid and this side's ends: the requests to write,
+    the answers to read. Raises OSError, with no descriptor left open, when the system
+    refuses a process."""
+    request_r, request_w = os.pipe()
+    answer_r, answer_w = os.pipe()
+
+    def child():
+        for f in inherited:
+            f.close()
+        os.close(request_w)
+        os.close(answer_r)
+        with open(request_r, "rb") as requests, open(answer_w, "wb") as answers:
+            serve(requests, answers)
+    try:
+        pid = fork(child)
+    except BaseException:
+        for fd in (request_r, request_w, answer_r, answer_w):
+            os.close(fd)
+        raise
+    os.close(request_r)
+    os.close(answer_w)
+    return pid, open(request_w, "wb"), open(answer_r, "rb")
+
+
 _LENGTH = struct.Struct("<q")
 
 

@@ -8,10 +8,10 @@ def cmd_cache(args) -> int:
     """The spin-up and optimal-schedule caches: list them, or clear them."""
     import shutil
 
-    from ..engine.cache import default_cache_dir
+    from ..engine.cache import default_cache_dir, discretization_dir
     from ..engine.feedforward import optimal_cache_dir
     folders = {"spin-up": default_cache_dir(), "optimal": optimal_cache_dir(),
-               "discretization": default_cache_dir().parent / "discretization"}
+               "discretization": discretization_dir(default_cache_dir())}
     total_n = total_bytes = 0
     for kind, folder in folders.items():
         entries = sorted(folder.iterdir()) if folder.is_dir() else []

@@ -71,7 +71,7 @@ class SpinUpCache:
         self.hits = self.misses = 0
         # the mesh's matrices too, beside it: the master's regions then need no scikit-fem
         # (the FMUs carry their own, reservoir.fem.built_discretization)
-        fem.use_store(self.folder.parent / "discretization")
+        fem.use_store(discretization_dir(self.folder))
         #: why the last write failed ("folder: reason"); None while every write worked
         self.failure: str | None = None
 
@@ -148,6 +148,11 @@ class SpinUpCache:
 
 #: the W searches, by controller_fmu.weights.search_key
 WEIGHTS_FILE = "weights.json"
+
+
+def discretization_dir(folder: Path) -> Path:
+    """Where a cache in ``folder`` keeps the mesh's matrices (beside it)."""
+    return Path(folder).parent / "discretization"
 
 
 def default_cache_dir() -> Path:

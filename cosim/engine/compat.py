@@ -37,11 +37,6 @@ def memory_callbacks():
 _EXTRACTED: list[str] = []
 
 
-@atexit.register
-def _remove_extracted() -> None:
-    remove_extracted()
-
-
 def extracted() -> int:
     """How many FMU folders this process has extracted (for :func:`remove_extracted`)."""
     return len(_EXTRACTED)
@@ -56,6 +51,9 @@ def remove_extracted(since: int = 0) -> None:
     for folder in _EXTRACTED[since:]:
         shutil.rmtree(folder, ignore_errors=True)
     del _EXTRACTED[since:]
+
+
+atexit.register(remove_extracted)  # every folder, at the exit of a process that runs it
 
 
 def extract_fresh(fmu: Path) -> str:

@@ -22,30 +22,22 @@ import pickle
 import signal
 from pathlib import Path
 
-from ..forked import answer_value, answered, can_fork, fork, receive, send
+from ..forked import answer_value, answered, can_fork, receive, send, served
+
+
+def _serve(requests, answers) -> None:
+    from .plots import warm
+    warm()
+    request = receive(requests)
+    if request is None:
+        return  # the run failed or was interrupted: nothing to draw
+    job, args = pickle.loads(request)
+    send(answers, answered(lambda: job(*args)))
 
 
 class _Child:
     def __init__(self):
-        to_child_r, self._to_child_w = os.pipe()
-        self._from_child_r, from_child_w = os.pipe()
-
-        def serve():
-            os.close(self._to_child_w)
-            os.close(self._from_child_r)
-            with open(to_child_r, "rb") as requests, open(from_child_w, "wb") as answers:
-                from .plots import warm
-                warm()
-                request = receive(requests)
-                if request is None:
-                    return  # the run failed or was interrupted: nothing to draw
-                job, args = pickle.loads(request)
-                send(answers, answered(lambda: job(*args)))
-        self.pid = fork(serve)
-        os.close(to_child_r)
-        os.close(from_child_w)
-        self.requests = open(self._to_child_w, "wb")
-        self.answers = open(self._from_child_r, "rb")
+        self.pid, self.requests, self.answers = served(_serve)
 
     def ask(self, payload: bytes) -> bool:
         try:

@@ -27,7 +27,7 @@ from collections import deque
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
-from ..forked import answer_value, answered, fork, receive, send
+from ..forked import answer_value, answered, receive, send, served
 
 _INDEX = struct.Struct("<q")
 GRACE_S = 5.0  # a worker's time to unwind after SIGTERM (a sample removes its FMU folder)
@@ -40,36 +40,19 @@ class TaskLost(RuntimeError):
 class _Worker:
     def __init__(self, fn: Callable, arguments: list[tuple], shared: tuple,
                  others: list[_Worker]):
-        task_r, task_w = os.pipe()
-        answer_r, answer_w = os.pipe()
-
-        def serve():
-            # the other workers' pipes too: a copy of a task pipe held here would keep
-            # that worker from ever reading its end
-            for f in [w.tasks for w in others] + [w.answers for w in others]:
-                f.close()
-            os.close(task_w)
-            os.close(answer_r)
-            with open(task_r, "rb") as tasks, open(answer_w, "wb") as answers:
-                while len(head := tasks.read(_INDEX.size)) == _INDEX.size:
-                    i = _INDEX.unpack(head)[0]
-                    send(answers, answered(lambda: fn(*arguments[i], *shared)))
-        try:
-            self.pid = fork(serve)
-        except BaseException:
-            for fd in (task_r, task_w, answer_r, answer_w):
-                os.close(fd)
-            raise
-        os.close(task_r)
-        os.close(answer_w)
-        self.tasks = open(task_w, "wb", buffering=0)
-        self.answers = open(answer_r, "rb")
+        def serve(tasks, answers):
+            while len(head := tasks.read(_INDEX.size)) == _INDEX.size:
+                i = _INDEX.unpack(head)[0]
+                send(answers, answered(lambda: fn(*arguments[i], *shared)))
+        self.pid, self.tasks, self.answers = served(
+            serve, [f for w in others for f in (w.tasks, w.answers)])
         self.task: int | None = None
 
     def give(self, i: int) -> None:
         self.task = i
         try:
             self.tasks.write(_INDEX.pack(i))
+            self.tasks.flush()
         except BrokenPipeError:  # it has died: its answers pipe ends, and the task is lost
             pass
 

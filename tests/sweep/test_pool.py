@@ -20,12 +20,12 @@ pytestmark = pytest.mark.skipif(not can_fork(), reason="forked workers need os.f
 def forked(monkeypatch):
     """The pids of the workers forked, recorded as they are."""
     from cosim import forked as forking
-    pids = []
+    pids, real = [], forking.fork
 
     def fork(child):
-        pids.append(forking.fork(child))
+        pids.append(real(child))
         return pids[-1]
-    monkeypatch.setattr(pool, "fork", fork)
+    monkeypatch.setattr(forking, "fork", fork)  # what forking.served forks with
     return pids
 
 
